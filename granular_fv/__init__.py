@@ -1,0 +1,29 @@
+"""granular_fv: kinetic theory of granular flows of non-spherical, oriented grains.
+
+Inelastic-sphere kinetic theory plus an orientation tensor A that aligns under
+shear and is randomised by collisions (the letter "A simple generalization of
+kinetic theory for granular flows of non-spherical, oriented particles"),
+solved as transient finite-volume PDEs with FiPy.
+
+Public API: :func:`load_case`, :func:`run`, :func:`open_snapshots`,
+:class:`Simulation` and the physics modules :mod:`granular_fv.closures`,
+:mod:`granular_fv.orientation`, :mod:`granular_fv.stress`.
+Conventions: :mod:`granular_fv.tensors`.
+"""
+
+__version__ = "0.1.0"
+
+from granular_fv.case import Case, CaseError, load_case  # noqa: E402
+from granular_fv.run import run  # noqa: E402
+from granular_fv.snapshots import open_snapshots  # noqa: E402
+
+
+def __getattr__(name):
+    if name == "Simulation":  # FiPy is imported only when the engine is used
+        from granular_fv.simulation import Simulation
+
+        return Simulation
+    raise AttributeError(name)
+
+
+__all__ = ["Case", "CaseError", "Simulation", "load_case", "open_snapshots", "run"]

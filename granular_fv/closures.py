@@ -1,0 +1,185 @@
+"""Closures of linear kinetic theory for inelastic spheres (SPEC section 3.3).
+
+Garzo & Dufty (1999) Navier-Stokes transport coefficients with c* = 0, in the
+form of footnotes 1-2 of the letter.  Every transport coefficient factors into
+a dimensional scale and a dimensionless function of the volume fraction:
+
+=============================  ==========================  ==================
+quantity                       scale                       factor
+=============================  ==========================  ==================
+pressure p                     rho_p T                     nu (1 + 2(1+e) G)
+shear viscosity eta (Eq. 3)    rho_p d T^(1/2)             8 J nu G / (5 sqrt(pi))
+bulk viscosity lambda          rho_p d T^(1/2)             4 (1+e) nu G / (3 sqrt(pi))
+conductivity kappa             rho_p d T^(1/2)             4 M nu G / sqrt(pi)
+collisional dissipation Gamma  rho_p T^(3/2) / d           12 (1-e^2) nu G / sqrt(pi)
+=============================  ==========================  ==================
+
+with G = nu g0.  T is the granular temperature [m^2/s^2], nu the solid volume
+fraction, e the normal restitution.  The factor functions are what the
+finite-volume engine uses (it linearises in T); the dimensional functions are
+what users and tests call.  Conventions: see :mod:`granular_fv.tensors`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granular_fv.material import Material
+
+SQRT_PI = np.sqrt(np.pi)
+#: Volume fraction where the radial distribution switches to the dense form (fn. 1).
+NU_SWITCH = 0.4
+
+
+def _carnahan_starling(nu):
+    return (2.0 - nu) / (2.0 * (1.0 - nu) ** 3)
+
+
+def _carnahan_starling_derivative(nu):
+    return (5.0 - 2.0 * nu) / (2.0 * (1.0 - nu) ** 4)
+
+
+def radial_distribution(nu, nu_c: float = 0.67):
+    """Radial distribution function at contact g0 (footnote 1 of the letter).
+
+    Carnahan-Starling ``(2 - nu)/(2 (1 - nu)^3)`` for nu <= 0.4, blended for
+    nu >= 0.4 into ``2/(nu_c - nu)``, which diverges at the critical volume
+    fraction nu_c.  Dimensionless; valid for 0 <= nu < nu_c.
+    """
+    nu = np.asarray(nu, dtype=float)
+    x = np.clip((nu - NU_SWITCH) / (nu_c - NU_SWITCH), 0.0, None)
+    dense = (1.0 - x**2) * _carnahan_starling(nu) + x * 2.0 / np.where(nu < nu_c, nu_c - nu, np.nan)
+    return np.where(nu <= NU_SWITCH, _carnahan_starling(nu), dense)
+
+
+def radial_distribution_derivative(nu, nu_c: float = 0.67):
+    """d g0 / d nu of :func:`radial_distribution` (jumps at nu = 0.4)."""
+    nu = np.asarray(nu, dtype=float)
+    w = nu_c - NU_SWITCH
+    x = np.clip((nu - NU_SWITCH) / w, 0.0, None)
+    gap = np.where(nu < nu_c, nu_c - nu, np.nan)
+    dense = (
+        -2.0 * x / w * _carnahan_starling(nu)
+        + (1.0 - x**2) * _carnahan_starling_derivative(nu)
+        + 2.0 / (w * gap)
+        + x * 2.0 / gap**2
+    )
+    return np.where(nu <= NU_SWITCH, _carnahan_starling_derivative(nu), dense)
+
+
+def viscosity_correction(nu, restitution: float, nu_c: float = 0.67):
+    """J(e, nu) of the shear viscosity, footnote 2 of the letter. Dimensionless."""
+    e = restitution
+    g = nu * radial_distribution(nu, nu_c)
+    num = (5.0 + 2.0 * (1.0 + e) * (3.0 * e - 1.0) * g) * (5.0 + 4.0 * (1.0 + e) * g)
+    den = (24.0 - 6.0 * (1.0 - e) ** 2 - 5.0 * (1.0 - e**2)) * g**2
+    return (1.0 + e) / 2.0 + np.pi / 32.0 * num / den
+
+
+def conductivity_correction(nu, restitution: float, nu_c: float = 0.67):
+    """M(e, nu) of the conductivity (Garzo & Dufty 1999, c* = 0). Dimensionless."""
+    e = restitution
+    g = nu * radial_distribution(nu, nu_c)
+    num = (5.0 + 3.0 * (1.0 + e) ** 2 * (2.0 * e - 1.0) * g) * (5.0 + 6.0 * (1.0 + e) * g)
+    den = (1.0 + e) * (9.0 + 7.0 * e) * g**2
+    return (1.0 + e) / 2.0 + np.pi / 16.0 * num / den
+
+
+# --- dimensionless factors ---------------------------------------------------
+
+
+def pressure_factor(nu, restitution: float, nu_c: float = 0.67):
+    """p / (rho_p T) = nu (1 + 2 (1+e) nu g0). Dimensionless."""
+    g = nu * radial_distribution(nu, nu_c)
+    return nu * (1.0 + 2.0 * (1.0 + restitution) * g)
+
+
+def shear_viscosity_factor(nu, restitution: float, nu_c: float = 0.67):
+    """eta / (rho_p d T^(1/2)) = 8 J nu G / (5 sqrt(pi)), Eq. 3 of the letter."""
+    g = nu * radial_distribution(nu, nu_c)
+    return 8.0 * viscosity_correction(nu, restitution, nu_c) * nu * g / (5.0 * SQRT_PI)
+
+
+def bulk_viscosity_factor(nu, restitution: float, nu_c: float = 0.67):
+    """lambda / (rho_p d T^(1/2)) = 4 (1+e) nu G / (3 sqrt(pi))."""
+    g = nu * radial_distribution(nu, nu_c)
+    return 4.0 * (1.0 + restitution) * nu * g / (3.0 * SQRT_PI)
+
+
+def conductivity_factor(nu, restitution: float, nu_c: float = 0.67):
+    """kappa / (rho_p d T^(1/2)) = 4 M nu G / sqrt(pi)."""
+    g = nu * radial_distribution(nu, nu_c)
+    return 4.0 * conductivity_correction(nu, restitution, nu_c) * nu * g / SQRT_PI
+
+
+def dissipation_factor(nu, restitution: float, nu_c: float = 0.67):
+    """Gamma d / (rho_p T^(3/2)) = 12 (1 - e^2) nu G / sqrt(pi)."""
+    g = nu * radial_distribution(nu, nu_c)
+    return 12.0 * (1.0 - restitution**2) * nu * g / SQRT_PI
+
+
+def density_heat_flux_factor(nu, restitution: float, nu_c: float = 0.67):
+    """f5 of the optional heat flux ``-rho_p d f5 T^(3/2) grad nu`` (Garzo & Dufty, c* = 0).
+
+    ``f5 = 25 sqrt(pi) mu* / (128 nu)`` with the reduced coefficient mu* of
+    SPEC section 3.3.  Vanishes for e = 1.  Dimensionless.
+    """
+    e = restitution
+    g0 = radial_distribution(nu, nu_c)
+    dg0 = radial_distribution_derivative(nu, nu_c)
+    g = nu * g0
+    lead = (1.0 + 1.2 * (1.0 + e) * g) * 48.0 * (1.0 - e) / (g0 * (1.0 + e) * (19.0 - 3.0 * e))
+    bracket = (40.0 / 3.0) * (1.0 + nu * dg0) * (
+        1.0 + 0.6 * (1.0 + e) ** 2 * (2.0 * e - 1.0) * g
+    ) / (9.0 + 7.0 * e) - 0.8 * e * (1.0 + e) * g * (1.0 + nu * dg0 / 2.0)
+    return 25.0 * SQRT_PI / (128.0 * nu) * lead * bracket
+
+
+# --- dimensional coefficients ------------------------------------------------
+
+
+def pressure(nu, temperature, material: Material):
+    """Particle pressure p = rho_p nu (1 + 2(1+e) G) T [Pa]."""
+    return material.density * temperature * pressure_factor(
+        nu, material.restitution, material.nu_c
+    )
+
+
+def shear_viscosity(nu, temperature, material: Material):
+    """Shear viscosity eta, Eq. 3 of the letter [Pa s]."""
+    return (
+        material.density
+        * material.diameter
+        * np.sqrt(temperature)
+        * shear_viscosity_factor(nu, material.restitution, material.nu_c)
+    )
+
+
+def bulk_viscosity(nu, temperature, material: Material):
+    """Bulk viscosity lambda [Pa s]."""
+    return (
+        material.density
+        * material.diameter
+        * np.sqrt(temperature)
+        * bulk_viscosity_factor(nu, material.restitution, material.nu_c)
+    )
+
+
+def conductivity(nu, temperature, material: Material):
+    """Conductivity of granular temperature kappa [kg/(m s)]."""
+    return (
+        material.density
+        * material.diameter
+        * np.sqrt(temperature)
+        * conductivity_factor(nu, material.restitution, material.nu_c)
+    )
+
+
+def collisional_dissipation(nu, temperature, material: Material):
+    """Rate of collisional dissipation Gamma per unit volume [W/m^3]."""
+    return (
+        material.density
+        * temperature**1.5
+        / material.diameter
+        * dissipation_factor(nu, material.restitution, material.nu_c)
+    )

@@ -1,0 +1,46 @@
+"""Derived output fields (S, theta, p, tau, ...) from the state, any mesh."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granular_fv import closures
+from granular_fv.material import Material
+from granular_fv.orientation import alignment
+from granular_fv.stress import stress, stress_working
+from granular_fv.tensors import kinematics, unpack_orientation
+
+
+def derived_fields(nu, temperature, a_components, velocity_gradient, material: Material,
+                   shear_rate: float) -> dict[str, np.ndarray]:
+    """Derived quantities at every point.
+
+    ``nu`` and ``temperature`` [m^2/s^2] have shape (...); ``a_components``
+    (..., 5); ``velocity_gradient`` L (..., 3, 3) [1/s]; ``shear_rate`` is the
+    imposed or nominal gamma_dot [1/s] used for the dimensionless outputs.
+    """
+    m = material
+    nu = np.asarray(nu, dtype=float)
+    temperature = np.asarray(temperature, dtype=float)
+    a = unpack_orientation(a_components)
+    d, _ = kinematics(velocity_gradient)
+    p = closures.pressure(nu, temperature, m)
+    sigma = stress(d, a, p, closures.shear_viscosity(nu, temperature, m),
+                   closures.bulk_viscosity(nu, temperature, m), m.alpha)
+    tau = -sigma[..., 0, 1]
+    s, _, theta = alignment(a)
+    stress_scale = m.density * (m.diameter * shear_rate) ** 2
+    return {
+        "S": s,
+        "theta": theta,
+        "p": p,
+        "tau": tau,
+        "sigma_yy": sigma[..., 1, 1],
+        "production": stress_working(sigma, d),
+        "dissipation": closures.collisional_dissipation(nu, temperature, m),
+        "Tstar": temperature / (m.diameter * shear_rate) ** 2,
+        "p_star": p / stress_scale,
+        "tau_star": tau / stress_scale,
+        "tau_over_p": tau / p,
+        "viscosity_star": tau / (m.density * m.diameter * np.sqrt(temperature) * shear_rate),
+    }

@@ -1,0 +1,122 @@
+"""Orientation kinetics: Eq. 10 of the letter, its parameters and diagnostics.
+
+Conventions (frame, L, the five stored components of A): see
+:mod:`granular_fv.tensors`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from granular_fv.tensors import IDENTITY, double_dot, kinematics
+
+#: Fit of phi(r_g), Fig. 2 caption: {a1, a2, a3, a4} for prolate (r_g >= 0) grains.
+PHI_FIT_PROLATE = (0.75, 4.0, 1.4, 0.05)
+#: Same for oblate (r_g <= 0) grains.
+PHI_FIT_OBLATE = (0.75, -6.8, 2.5, 0.05)
+#: Fit of psi(nu, r_g), Fig. 2 caption: {b1, b2, b3}.
+PSI_FIT = (0.2, -3.5, 2.55)
+#: Range of the discrete simulations the fits were made on (frictionless cylinders).
+FIT_RANGE_ASPECT = (-0.8, 0.8)
+FIT_RANGE_NU = (0.2, 0.6)
+
+
+def alignment_parameter_fit(aspect_ratio):
+    """phi(r_g) = a1 atan(a2 |r_g|^a3 + a4), Fig. 2 caption. Dimensionless.
+
+    Fitted for frictionless cylinders with r_g in [-0.8, 0.8].  phi(0) = 0.0375.
+    """
+    r = np.asarray(aspect_ratio, dtype=float)
+    a_pro, a_obl = np.array(PHI_FIT_PROLATE), np.array(PHI_FIT_OBLATE)
+    a = np.where(r[..., None] >= 0.0, a_pro, a_obl)
+    return a[..., 0] * np.arctan(a[..., 1] * np.abs(r) ** a[..., 2] + a[..., 3])
+
+
+def relaxation_parameter_fit(nu, aspect_ratio):
+    """psi(nu, r_g) = b1 nu^b2 (1 - |r_g|)^b3, Fig. 2 caption. Dimensionless.
+
+    Fitted for frictionless cylinders, nu in [0.2, 0.6], r_g in [-0.8, 0.8].
+    """
+    b1, b2, b3 = PSI_FIT
+    return b1 * np.asarray(nu, dtype=float) ** b2 * (1.0 - np.abs(aspect_ratio)) ** b3
+
+
+@dataclass(frozen=True)
+class OrientationParameters:
+    """phi and psi of Eq. 10: the Fig. 2 fits (None) or constants."""
+
+    phi: float | None = None  # alignment parameter; None = fit phi(r_g)
+    psi: float | None = None  # relaxation parameter; None = fit psi(nu, r_g)
+
+    def alignment(self, aspect_ratio):
+        """phi for this grain shape."""
+        return alignment_parameter_fit(aspect_ratio) if self.phi is None else self.phi
+
+    def relaxation(self, nu, aspect_ratio):
+        """psi at volume fraction nu (array or scalar)."""
+        if self.psi is None:
+            return relaxation_parameter_fit(nu, aspect_ratio)
+        return np.full_like(np.asarray(nu, dtype=float), self.psi)
+
+    def __repr__(self) -> str:
+        f = lambda v: "fit" if v is None else f"{v:g}"  # noqa: E731
+        return f"OrientationParameters(phi={f(self.phi)}, psi={f(self.psi)})"
+
+
+def orientation_rate(a, velocity_gradient, temperature, diameter, phi, psi):
+    """Material rate DA/Dt of Eq. 10 of the letter [1/s].
+
+    ``DA/Dt = W.A - A.W + phi [A.D + D.A - 2 (A:D) A] - psi T^(1/2) d^-1 A'``
+
+    (the Jaumann form of the letter rearranged).  ``a`` and
+    ``velocity_gradient`` are (..., 3, 3); temperature [m^2/s^2] and psi are
+    broadcast over the leading axes; diameter [m].  The rate is traceless
+    whenever tr A = 1.
+    """
+    a = np.asarray(a, dtype=float)
+    d_, w = kinematics(velocity_gradient)
+    ad = double_dot(a, d_)[..., None, None]
+    relax = (np.asarray(psi) * np.sqrt(temperature) / diameter)[..., None, None]
+    return (
+        w @ a
+        - a @ w
+        + phi * (a @ d_ + d_ @ a - 2.0 * ad * a)
+        - relax * (a - IDENTITY / 3.0)
+    )
+
+
+def alignment(a):
+    """Alignment S, director u and its angle theta [deg] of A (..., 3, 3).
+
+    S is the largest eigenvalue of (3/2) A'; u its unit eigenvector; theta the
+    angle of u from the x axis in the x-y plane, in (-90, 90] degrees.
+    """
+    a = np.asarray(a, dtype=float)
+    w, v = np.linalg.eigh(1.5 * (a - IDENTITY / 3.0))
+    s = w[..., -1]
+    u = v[..., :, -1]
+    theta = np.degrees(np.arctan2(u[..., 1], u[..., 0]))
+    theta = np.where(theta > 90.0, theta - 180.0, theta)
+    theta = np.where(theta <= -90.0, theta + 180.0, theta)
+    return s, u, theta
+
+
+def check_orientation(a, tol: float = 1e-10) -> str | None:
+    """Why A is not a valid orientation tensor, or None if it is.
+
+    Valid: symmetric, tr A = 1, positive semi-definite (eigenvalues >= -tol).
+    """
+    a = np.asarray(a, dtype=float)
+    if not np.all(np.isfinite(a)):
+        return "A is not finite"
+    if np.max(np.abs(a - np.swapaxes(a, -1, -2))) > tol:
+        return "A is not symmetric"
+    tr = np.trace(a, axis1=-2, axis2=-1)
+    if np.max(np.abs(tr - 1.0)) > tol:
+        return f"tr A = {float(np.ravel(tr)[np.argmax(np.abs(np.ravel(tr) - 1))]):.12g} != 1"
+    lam = np.linalg.eigvalsh(a)
+    if np.min(lam) < -tol:
+        return f"A has a negative eigenvalue {np.min(lam):.6g}"
+    return None

@@ -1,0 +1,69 @@
+"""Figures from snapshot files: time histories (0D) or profiles and histories (1D)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from granular_fv.snapshots import open_snapshots  # noqa: E402
+
+HISTORY_0D = (("Tstar", "T / (d γ̇)²"), ("S", "S"), ("theta", "θ [deg]"),
+              ("tau_over_p", "τ / p"), ("viscosity_star", "τ / (ρ_p d T^½ γ̇)"),
+              ("p_star", "p / (ρ_p d² γ̇²)"))
+PROFILES_1D = (("nu", "ν"), ("vx", "v_x [m/s]"), ("T", "T [m²/s²]"), ("S", "S"),
+               ("theta", "θ [deg]"), ("tau_over_p", "τ / p"))
+
+
+def plot_file(path, output=None) -> Path:
+    """Write the standard figure of a snapshot file; returns the PNG path."""
+    ds = open_snapshots(path)
+    out = Path(output) if output else Path(path).with_suffix(".png")
+    if "y" in ds.dims:
+        fig = _profiles(ds)
+    else:
+        fig = _histories(ds)
+    fig.suptitle(f"{Path(path).name}: t = {float(ds.time[-1]):.4g} s")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _histories(ds):
+    fig, axes = plt.subplots(2, 3, figsize=(11, 6))
+    t = ds.time.values
+    for ax, (name, label) in zip(axes.flat, HISTORY_0D, strict=True):
+        ax.plot(t, ds[name].values)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    return fig
+
+
+def _profiles(ds):
+    fig, axes = plt.subplots(3, 3, figsize=(12, 10))
+    y = ds.y.values
+    nt = ds.sizes["time"]
+    picks = sorted(set(np.linspace(0, nt - 1, min(nt, 5)).astype(int)))
+    for ax, (name, label) in zip(axes.flat[:6], PROFILES_1D, strict=True):
+        for k in picks:
+            ax.plot(ds[name].values[k], y, label=f"t = {float(ds.time[k]):.3g} s",
+                    lw=2 if k == nt - 1 else 1, alpha=1 if k == nt - 1 else 0.5)
+        ax.set_xlabel(label)
+        ax.set_ylabel("y [m]")
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=7)
+    t = ds.time.values
+    hist = ((ds["T"].mean("y"), "mean T [m²/s²]"), (ds["S"].mean("y"), "mean S"),
+            (ds["vx"].isel(y=0), "v_x at first cell [m/s]"))
+    for ax, (series, label) in zip(axes.flat[6:], hist, strict=True):
+        ax.plot(t, series.values)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    return fig

@@ -1,0 +1,39 @@
+"""Text summary of a snapshot file (``granular-fv info``)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from granular_fv.snapshots import open_snapshots
+
+SUMMARY_FIELDS = ("nu", "vx", "T", "Tstar", "S", "theta", "p", "tau", "tau_over_p",
+                  "viscosity_star")
+
+
+def info_text(path) -> str:
+    ds = open_snapshots(path)
+    case = json.loads(ds.attrs["case"])
+    lines = [f"{path}: {ds.attrs['format']} v{ds.attrs['format_version']}, written by "
+             f"granular_fv {ds.attrs['granular_fv_version']} on {ds.attrs['created']}",
+             f"case: {case['case']['kind']} — {case['case']['title']}"]
+    for sname, table in case.items():
+        lines.append(f"  [{sname}] " + ", ".join(f"{k}={v!r}" for k, v in table.items()))
+    grid = [f"{a}: {ds.sizes[a]} cells, {float(ds[a].min()):.4g}..{float(ds[a].max()):.4g} m"
+            for a in ("y", "x") if a in ds.dims]
+    lines.append("grid: " + ("; ".join(grid) if grid else "none (0D)"))
+    nt = ds.sizes["time"]
+    if nt == 0:
+        lines.append("no snapshot")
+        return "\n".join(lines)
+    lines.append(f"snapshots: {nt}, t = {float(ds.time[0]):.6g} .. {float(ds.time[-1]):.6g} s, "
+                 f"last step {int(ds.step[-1])}")
+    lines.append("final state (min / mean / max):")
+    last = ds.isel(time=-1)
+    for name in SUMMARY_FIELDS:
+        if name in last:
+            v = np.asarray(last[name])
+            lines.append(f"  {name:15s} {v.min(): .6g} / {v.mean(): .6g} / {v.max(): .6g} "
+                         f"[{last[name].attrs.get('units', '')}]")
+    return "\n".join(lines)

@@ -1,0 +1,187 @@
+"""HDF5 snapshot files (SPEC section 5) and their loader.
+
+Layout::
+
+    /                 attrs: format, format_version, granular_fv_version, case (JSON), created
+    /grid/x, /grid/y  cell-centre coordinates [m] (absent axes omitted)
+    /time (nt,) [s]   /step (nt,)   /dt_next (nt,) [s] (the step size the run would take next)
+    /fields/<name>    (nt,) 0D, (nt, ny) 1D, (nt, ny, nx) 2D; attrs units, long_name
+
+Files are written in HDF5 single-writer/multiple-reader (SWMR) mode and
+flushed after every snapshot: another process can read a file while the run
+writes it, and a run killed at any moment leaves a file that is readable up
+to its last completed snapshot.  The time axis is extended last, so a reader
+never sees a time whose fields are not yet written.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+FORMAT = "granular_fv.snapshots"
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """Name, units and description of a stored field."""
+
+    name: str
+    units: str
+    long_name: str
+
+
+#: Fields every run writes, with units.
+STATE_FIELDS = (
+    FieldSpec("nu", "1", "solid volume fraction"),
+    FieldSpec("vx", "m/s", "velocity along x (flow)"),
+    FieldSpec("vy", "m/s", "velocity along y (gradient)"),
+    FieldSpec("T", "m^2/s^2", "granular temperature"),
+    FieldSpec("Axx", "1", "orientation tensor A_xx"),
+    FieldSpec("Ayy", "1", "orientation tensor A_yy"),
+    FieldSpec("Axy", "1", "orientation tensor A_xy"),
+    FieldSpec("Axz", "1", "orientation tensor A_xz"),
+    FieldSpec("Ayz", "1", "orientation tensor A_yz"),
+)
+DERIVED_FIELDS = (
+    FieldSpec("S", "1", "alignment: largest eigenvalue of (3/2) A'"),
+    FieldSpec("theta", "degree", "angle of the director from x in the x-y plane"),
+    FieldSpec("p", "Pa", "particle pressure"),
+    FieldSpec("tau", "Pa", "shear stress -sigma_xy"),
+    FieldSpec("sigma_yy", "Pa", "normal stress sigma_yy (compressive positive)"),
+    FieldSpec("production", "W/m^3", "stress working -sigma:D"),
+    FieldSpec("dissipation", "W/m^3", "collisional dissipation Gamma"),
+    FieldSpec("Tstar", "1", "T/(d gamma_dot)^2 with the imposed or nominal shear rate"),
+    FieldSpec("p_star", "1", "p/(rho_p d^2 gamma_dot^2)"),
+    FieldSpec("tau_star", "1", "tau/(rho_p d^2 gamma_dot^2)"),
+    FieldSpec("tau_over_p", "1", "stress ratio tau/p"),
+    FieldSpec("viscosity_star", "1", "tau/(rho_p d T^(1/2) gamma_dot)"),
+)
+
+
+def _version() -> str:
+    from granular_fv import __version__
+
+    return __version__
+
+
+class SnapshotWriter:
+    """Append snapshots to one HDF5 file.  Use as a context manager."""
+
+    def __init__(self, path, case_json: str, grid: Mapping[str, np.ndarray],
+                 fields=STATE_FIELDS + DERIVED_FIELDS, append: bool = False,
+                 extra_attrs: Mapping | None = None):
+        self.path = Path(path)
+        self.specs = tuple(fields)
+        if append:
+            self.file = h5py.File(self.path, "r+", libver="latest")
+        else:
+            self.file = h5py.File(self.path, "w", libver="latest")
+            self._create(case_json, grid)
+            self.file.attrs.update(extra_attrs or {})
+        self.file.swmr_mode = True
+        self.count = int(self.file["time"].shape[0])
+
+    def _create(self, case_json, grid):
+        f = self.file
+        f.attrs.update(format=FORMAT, format_version=FORMAT_VERSION,
+                       granular_fv_version=_version(), case=case_json,
+                       created=_dt.datetime.now(_dt.timezone.utc).isoformat())
+        shape = ()
+        g = f.create_group("grid")
+        for axis in ("y", "x"):
+            if axis in grid:
+                ds = g.create_dataset(axis, data=np.asarray(grid[axis], float))
+                ds.attrs.update(units="m", long_name=f"cell-centre {axis}")
+                shape += (len(grid[axis]),)
+        self.field_shape = shape
+        for name, units in (("time", "s"), ("step", "1"), ("dt_next", "s")):
+            dtype = "i8" if name == "step" else "f8"
+            ds = f.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(256,))
+            ds.attrs["units"] = units
+        fg = f.create_group("fields")
+        for spec in self.specs:
+            ds = fg.create_dataset(spec.name, shape=(0,) + shape, maxshape=(None,) + shape,
+                                   dtype="f8", chunks=(max(1, 4096 // max(1, int(np.prod(shape))))
+                                                       ,) + shape)
+            ds.attrs.update(units=spec.units, long_name=spec.long_name)
+
+    def write(self, time: float, step: int, dt_next: float, fields: Mapping[str, np.ndarray]):
+        """Append one snapshot and flush it to disk."""
+        n = self.count
+        fg = self.file["fields"]
+        for spec in self.specs:
+            ds = fg[spec.name]
+            ds.resize(n + 1, axis=0)
+            ds[n] = np.asarray(fields[spec.name], float)
+            ds.flush()
+        for name, value in (("step", step), ("dt_next", dt_next), ("time", time)):
+            ds = self.file[name]
+            ds.resize(n + 1, axis=0)
+            ds[n] = value
+            ds.flush()
+        self.file.flush()
+        self.count = n + 1
+
+    def close(self):
+        if self.file.id.valid:
+            self.file.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _open(path) -> h5py.File:
+    f = h5py.File(path, "r", libver="latest", swmr=True)
+    if f.attrs.get("format") != FORMAT:
+        f.close()
+        raise ValueError(f"{path}: not a granular_fv snapshot file")
+    return f
+
+
+def read_last(path) -> dict:
+    """The last completed snapshot: time, step, dt_next, case JSON and every field."""
+    with _open(path) as f:
+        n = f["time"].shape[0]
+        if n == 0:
+            raise ValueError(f"{path}: holds no snapshot")
+        out = {"time": float(f["time"][n - 1]), "step": int(f["step"][n - 1]),
+               "dt_next": float(f["dt_next"][n - 1]), "case": f.attrs["case"],
+               "count": n, "fields": {}}
+        for name, ds in f["fields"].items():
+            if ds.shape[0] >= n:
+                out["fields"][name] = ds[n - 1]
+        return out
+
+
+def open_snapshots(path):
+    """Load a snapshot file as an :class:`xarray.Dataset` (dims time, y, x).
+
+    Only completed snapshots are returned (a file still being written, or
+    left by a killed run, is cut at its last full snapshot).
+    """
+    import xarray as xr
+
+    with _open(path) as f:
+        n = f["time"].shape[0]
+        coords = {"time": ("time", f["time"][:n], {"units": "s"})}
+        dims = ("time",)
+        for axis in ("y", "x"):
+            if axis in f.get("grid", {}):
+                coords[axis] = (axis, f["grid"][axis][:], {"units": "m"})
+                dims += (axis,)
+        coords["step"] = ("time", f["step"][:n])
+        data = {}
+        for name, ds in f["fields"].items():
+            data[name] = (dims, ds[:n], dict(ds.attrs))
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    return xr.Dataset(data, coords=coords, attrs=attrs)
