@@ -33,7 +33,7 @@ from granular_fv.orientation import (
     OrientationParameters,
     check_orientation,
 )
-from granular_fv.tensors import unpack_orientation
+from granular_fv.tensors import pack_orientation, unpack_orientation
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +85,8 @@ class OrientationSection:
     phi: float | str = key("fit", low=-1.0, high=1.0, doc='"fit" (Fig. 2) or a number')
     psi: float | str = key("fit", low=0.0, doc='"fit" (Fig. 2) or a number >= 0')
     initial: list | str = key("isotropic",
-                              doc='"isotropic" or [Axx, Ayy, Axy, Axz, Ayz] (tr A = 1, A >= 0)')
+                              doc='"isotropic", [Axx, Ayy, Axy, Axz, Ayz] or a 3x3 table '
+                                  '(tr A = 1, A >= 0)')
 
 
 @dataclass(frozen=True)
@@ -243,7 +244,8 @@ class Case:
         """Initial A as five components."""
         if self.orientation.initial == "isotropic":
             return np.array([1 / 3, 1 / 3, 0.0, 0.0, 0.0])
-        return np.array(self.orientation.initial, dtype=float)
+        arr = np.array(self.orientation.initial, dtype=float)
+        return pack_orientation(arr) if arr.shape == (3, 3) else arr
 
     def shear_rate(self) -> float:
         """The imposed (homogeneous) or nominal (U/H, shear cell) shear rate [1/s]."""
@@ -358,6 +360,19 @@ def validate(raw: dict[str, Any], source: str = "<case>") -> Case:
     return case
 
 
+def _orientation_problem(init: list) -> str | None:
+    """Why a list is not a valid initial A (five components or 3x3), or None."""
+    try:
+        arr = np.array(init, dtype=float)
+    except (TypeError, ValueError):
+        return "not a list of numbers"
+    if arr.shape == (5,):
+        arr = unpack_orientation(arr)
+    elif arr.shape != (3, 3):
+        return f"has shape {arr.shape}, expected 5 components or 3x3"
+    return check_orientation(arr, tol=1e-12)
+
+
 def _cross_checks(c: Case) -> None:
     src = c.source
     if c.flow.nu >= c.material.nu_c:
@@ -375,17 +390,15 @@ def _cross_checks(c: Case) -> None:
                         f"dissipation, must be in (0, 1) with run.method = \"steady\"")
     init = c.orientation.initial
     if isinstance(init, list):
-        if len(init) != 5 or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                     for v in init):
-            raise CaseError(f"{src}: key orientation.initial = {init!r}: must be "
-                            f"\"isotropic\" or five numbers [Axx, Ayy, Axy, Axz, Ayz]")
-        why = check_orientation(unpack_orientation(np.array(init, float)), tol=1e-12)
+        why = _orientation_problem(init)
         if why:
-            raise CaseError(f"{src}: key orientation.initial = {init!r}: {why} (A_zz = 1 - "
-                            f"A_xx - A_yy; A must be positive semi-definite)")
+            raise CaseError(f"{src}: key orientation.initial = {init!r}: {why}; must be "
+                            f"\"isotropic\", [Axx, Ayy, Axy, Axz, Ayz] (A_zz = 1 - A_xx - A_yy) "
+                            f"or a symmetric 3x3 table, with tr A = 1 and A positive "
+                            f"semi-definite")
     elif init != "isotropic":
-        raise CaseError(f"{src}: key orientation.initial = {init!r}: must be \"isotropic\" or "
-                        f"[Axx, Ayy, Axy, Axz, Ayz]")
+        raise CaseError(f"{src}: key orientation.initial = {init!r}: must be \"isotropic\", "
+                        f"[Axx, Ayy, Axy, Axz, Ayz] or a 3x3 table")
     if c.grid.nx != 1:
         raise CaseError(f"{src}: key grid.nx = {c.grid.nx}: 2D cases are not available yet, "
                         f"must be 1")

@@ -35,6 +35,26 @@ from granular_fv.tensors import (
 ISOTROPIC = np.array([1.0 / 3.0, 1.0 / 3.0, 0.0, 0.0, 0.0])
 
 
+def homogeneous_rates(nu, temperature, a_components, velocity_gradient, material: Material,
+                      phi: float, psi: float):
+    """Rates of a spatially uniform state with a uniform velocity gradient L.
+
+    ``dT/dt = (-sigma:D - Gamma) / ((3/2) rho_p nu)`` [m^2/s^3] (energy balance
+    of SPEC section 3.1 without gradients) and ``dA5/dt`` from Eq. 10 [1/s].
+    """
+    m = material
+    d, _ = kinematics(velocity_gradient)
+    a = unpack_orientation(a_components)
+    da = pack_orientation(orientation_rate(a, velocity_gradient, temperature, m.diameter,
+                                           phi, psi))
+    sigma = stress(d, a, closures.pressure(nu, temperature, m),
+                   closures.shear_viscosity(nu, temperature, m),
+                   closures.bulk_viscosity(nu, temperature, m), m.alpha)
+    production = stress_working(sigma, d)
+    dissipation = closures.collisional_dissipation(nu, temperature, m)
+    return (production - dissipation) / (1.5 * m.density * nu), da
+
+
 class SteadyStateError(RuntimeError):
     """The direct steady solve found no valid steady state."""
 
@@ -87,27 +107,10 @@ class HomogeneousShear:
 
     def rates(self, temperature, a_components):
         """(dT/dt [m^2/s^3], dA5/dt [1/s]) for the homogeneous state."""
-        m = self.material
-        l = simple_shear_gradient(self.shear_rate)
-        d, _ = kinematics(l)
-        a = unpack_orientation(a_components)
-        da = pack_orientation(
-            orientation_rate(a, l, temperature, m.diameter, self.phi, self.psi)
-        )
-        if not self.evolves_temperature:
-            return 0.0 * np.asarray(temperature), da
-        sigma = stress(
-            d,
-            a,
-            closures.pressure(self.nu, temperature, m),
-            closures.shear_viscosity(self.nu, temperature, m),
-            closures.bulk_viscosity(self.nu, temperature, m),
-            m.alpha,
-        )
-        production = stress_working(sigma, d)
-        dissipation = closures.collisional_dissipation(self.nu, temperature, m)
-        dtemp = (production - dissipation) / (1.5 * m.density * self.nu)
-        return dtemp, da
+        dtemp, da = homogeneous_rates(self.nu, temperature, a_components,
+                                      simple_shear_gradient(self.shear_rate), self.material,
+                                      self.phi, self.psi)
+        return (dtemp if self.evolves_temperature else 0.0 * dtemp), da
 
     def scaled_rhs(self, _s, x) -> np.ndarray:
         """dx/ds with s = gamma_dot t (the scaled system)."""

@@ -117,14 +117,14 @@ def _run_homogeneous(case: Case, path: Path, restart: bool, quiet: bool) -> RunR
     with writer:
         t = t0
         while t < case.run.t_end * (1 - 1e-12):
-            t_next = min(t + case.output.every, case.run.t_end)
+            t_prev, t_next = t, min(t + case.output.every, case.run.t_end)
             ts, as_ = prob.integrate(temperature, a5, [t, t_next])
             temperature, a5, t, step = float(ts[-1]), as_[-1], t_next, step + 1
             check_state(t, step, case.flow.nu, temperature, a5, m.nu_c,
                         where=lambda i: "the homogeneous state")
             writer.write(t, step, case.output.every, fields_of(np.float64(temperature), a5))
             rate = np.max(np.abs(prob.scaled_rhs(0.0, prob.state(temperature, a5))))
-            progress.update(step, t, t_next - (t_next - case.output.every), rate)
+            progress.update(step, t, t - t_prev, rate)
             if case.run.steady_tol > 0 and rate < case.run.steady_tol:
                 status = "steady"
                 break

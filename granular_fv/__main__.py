@@ -1,0 +1,5 @@
+import sys
+
+from granular_fv.cli import main
+
+sys.exit(main())

@@ -1,0 +1,108 @@
+"""phi, psi against the Fig. 2 caption; Eq. 10 invariants; S, director, theta."""
+
+import numpy as np
+import pytest
+
+from granular_fv.orientation import (
+    alignment,
+    alignment_parameter_fit,
+    check_orientation,
+    orientation_rate,
+    relaxation_parameter_fit,
+)
+from granular_fv.tensors import pack_orientation, simple_shear_gradient, unpack_orientation
+
+
+def test_phi_caption_values():
+    assert alignment_parameter_fit(0.0) == pytest.approx(0.75 * np.arctan(0.05), rel=1e-15)
+    assert alignment_parameter_fit(0.0) == pytest.approx(0.0375, abs=5e-5)
+    assert alignment_parameter_fit(0.5) == pytest.approx(
+        0.75 * np.arctan(4.0 * 0.5**1.4 + 0.05), rel=1e-15)
+    assert alignment_parameter_fit(-0.5) == pytest.approx(
+        0.75 * np.arctan(-6.8 * 0.5**2.5 + 0.05), rel=1e-15)
+    r = np.linspace(-0.8, 0.8, 33)
+    phi = alignment_parameter_fit(r)
+    assert np.all(np.diff(phi) > 0)  # monotonic
+    assert np.all(np.abs(phi) < 0.75 * np.pi / 2)  # bounded by a1 pi/2
+
+
+def test_psi_caption_values():
+    assert relaxation_parameter_fit(0.5, 0.6) == pytest.approx(
+        0.2 * 0.5**-3.5 * 0.4**2.55, rel=1e-15)
+    assert relaxation_parameter_fit(0.3, -0.6) == relaxation_parameter_fit(0.3, 0.6)  # even
+    assert relaxation_parameter_fit(0.4, 0.0) > relaxation_parameter_fit(0.5, 0.0)  # falls in nu
+
+
+def random_orientation(rng, n=8):
+    """Orientation tensors of random rod ensembles: PSD with unit trace."""
+    out = []
+    for _ in range(n):
+        k = rng.normal(size=(50, 3)) * rng.uniform(0.1, 2.0, size=3)
+        k /= np.linalg.norm(k, axis=1)[:, None]
+        out.append(np.einsum("ni,nj->ij", k, k) / len(k))
+    return np.array(out)
+
+
+def test_pack_unpack_round_trip_and_trace():
+    rng = np.random.default_rng(1)
+    a = random_orientation(rng)
+    assert np.allclose(unpack_orientation(pack_orientation(a)), a, atol=1e-15)
+    assert np.allclose(np.trace(unpack_orientation(pack_orientation(a)), axis1=1, axis2=2),
+                       1.0, atol=1e-15)
+
+
+def test_rate_is_traceless_and_symmetric():
+    rng = np.random.default_rng(2)
+    a = random_orientation(rng)
+    l = rng.normal(size=(len(a), 3, 3))
+    rate = orientation_rate(a, l, 0.3, 1e-3, 0.6, 0.2)
+    assert np.allclose(np.trace(rate, axis1=1, axis2=2), 0.0, atol=1e-12)
+    assert np.allclose(rate, np.swapaxes(rate, 1, 2), atol=1e-12)
+
+
+def test_affine_rod_limit():
+    """phi = 1, psi = 0: a single rod k convected by L obeys dk/dt = L k - (k.L k) k.
+
+    Then A = k k has dA/dt = W A - A W + A D + D A - 2 (A:D) A exactly (Jeffery, r -> inf).
+    """
+    rng = np.random.default_rng(3)
+    k = rng.normal(size=3)
+    k /= np.linalg.norm(k)
+    l = rng.normal(size=(3, 3))
+    dk = l @ k - (k @ l @ k) * k
+    expected = np.outer(dk, k) + np.outer(k, dk)
+    got = orientation_rate(np.outer(k, k), l, 1.0, 1.0, 1.0, 0.0)
+    assert np.allclose(got, expected, atol=1e-13)
+
+
+def test_rotation_only_rotates():
+    """Pure rotation (phi = psi = 0) keeps the eigenvalues of A."""
+    a = unpack_orientation(np.array([0.6, 0.3, 0.1, 0.0, 0.0]))
+    l = simple_shear_gradient(1.0) - simple_shear_gradient(1.0).T  # rigid rotation
+    rate = orientation_rate(a, l, 1.0, 1.0, 0.0, 0.0)
+    lam, vec = np.linalg.eigh(a)
+    # d lambda_i / dt = v_i . rate . v_i = 0
+    assert np.allclose(np.einsum("ji,jk,ki->i", vec, rate, vec), 0.0, atol=1e-14)
+
+
+def test_alignment_measure_director_angle():
+    iso = np.eye(3) / 3
+    s, _, _ = alignment(iso)
+    assert s == pytest.approx(0.0, abs=1e-15)
+    ang = np.radians(30.0)
+    u = np.array([np.cos(ang), np.sin(ang), 0.0])
+    s, d, theta = alignment(np.outer(u, u))
+    assert s == pytest.approx(1.0, abs=1e-14)
+    assert theta == pytest.approx(30.0, abs=1e-12)
+    assert abs(d @ u) == pytest.approx(1.0, abs=1e-14)
+    # theta in (-90, 90]: a director along y reads 90, along -30 deg reads -30
+    assert alignment(np.diag([0.0, 1.0, 0.0]))[2] == pytest.approx(90.0)
+    v = np.array([np.cos(-ang), np.sin(-ang), 0.0])
+    assert alignment(np.outer(v, v))[2] == pytest.approx(-30.0, abs=1e-12)
+
+
+def test_check_orientation():
+    assert check_orientation(np.eye(3) / 3) is None
+    assert "tr A" in check_orientation(np.eye(3) / 2)
+    assert "negative eigenvalue" in check_orientation(
+        unpack_orientation(np.array([0.5, 0.5, 0.6, 0.0, 0.0])))
