@@ -93,10 +93,31 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", help="study directory (default: STUDY stem)")
     s.add_argument("--workers", type=int, default=None, help="local processes (default: cores)")
     s.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT")
+    s.add_argument("--retry-failed", action="store_true",
+                   help="re-run points recorded as failed (default: keep their record)")
+    s.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     s.set_defaults(func=_cmd_study)
 
     f = sub.add_parser("fit", help="calibrate phi, psi (and alpha) from measurements")
-    f.add_argument("data", help="CSV of measurements")
+    f.add_argument("data", help="CSV of measurements (columns nu, r_g, Tstar, S, theta; "
+                                "optional e_n, viscosity_star or tau_star, S_err, theta_err)")
+    f.add_argument("-o", "--output", help="report directory (default: DATA stem + _fit)")
+    f.add_argument("--form", choices=("constant", "letter"), default="constant",
+                   help="constant phi, psi per group, or the Fig. 2 forms across all rows")
+    f.add_argument("--per", default="r_g", metavar="COLS",
+                   help="constant form: group columns, comma separated (default r_g)")
+    f.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
+                   help="letter form: hold a parameter (a1_prolate, ..., b3); repeatable")
+    f.add_argument("--restitution", type=float, default=0.95,
+                   help="e_n where the data have no e_n column (default 0.95)")
+    f.add_argument("--nu-c", type=float, default=0.67, help="critical volume fraction")
+    f.add_argument("--sigma-s", type=float, default=0.01, help="scale of S errors")
+    f.add_argument("--sigma-theta", type=float, default=1.0, help="scale of theta errors [deg]")
+    f.add_argument("--sigma-stress", type=float, default=0.02,
+                   help="relative scale of stress errors")
+    f.add_argument("--absolute-sigma", action="store_true",
+                   help="take the error scales as true standard deviations")
+    f.add_argument("--no-plots", action="store_true", help="skip the residual plots")
     f.set_defaults(func=_cmd_fit)
     return p
 
