@@ -503,7 +503,7 @@ def _run_dask(tasks, address: str, on_done) -> list[int]:
                              key=[f"granular_fv-point-{t['index']}-{t['fingerprint']}-"
                                   f"{os.getpid()}-{time.time_ns()}" for t in tasks])
         index = {f.key: t["index"] for f, t in zip(futures, tasks)}
-        for future in as_completed(futures):
+        for future in as_completed(futures, loop=client.loop):
             try:
                 on_done(future.result())
             except Exception as err:  # noqa: BLE001 - worker death, cancelled, ...
