@@ -199,7 +199,7 @@ def dimensionless_viscosity(nu, restitution, nu_c, a5, alpha) -> np.ndarray:
     nu = np.asarray(nu, dtype=float)
     eta = np.array([closures.shear_viscosity(n, 1.0, Material(1.0, 1.0, float(e), 0.0, 1.0,
                                                               nu_c))
-                    for n, e in zip(np.ravel(nu), np.ravel(restitution))])
+                    for n, e in zip(np.ravel(nu), np.ravel(restitution), strict=True)])
     return simple_shear_stress(eta, 1.0, unpack_orientation(a5), alpha)
 
 
@@ -291,7 +291,7 @@ def _fit_constant(data, per, sigma, absolute_sigma):
     s_err, t_err = _weights(data, sigma)
     for key, group in data.groupby(list(per), sort=True):
         key = key if isinstance(key, tuple) else (key,)
-        label = ",".join(f"{c}={v:g}" for c, v in zip(per, key))
+        label = ",".join(f"{c}={v:g}" for c, v in zip(per, key, strict=True))
         idx = group.index.to_numpy()
         sub = data.loc[idx]
 
@@ -323,7 +323,7 @@ def _letter_parameters(data) -> list[str]:
 
 
 def _letter_values(names, values):
-    p = dict(zip(names, values))
+    p = dict(zip(names, values, strict=True))
     pro = [p.get(f"a{i}_prolate", LETTER_START[f"a{i}_prolate"]) for i in range(1, 5)]
     obl = [p.get(f"a{i}_oblate", LETTER_START[f"a{i}_oblate"]) for i in range(1, 5)]
     if "a1_prolate" not in p:  # oblate grains only: r_g = 0 rows use the oblate set
@@ -345,7 +345,7 @@ def _fit_letter(data, fixed, sigma, absolute_sigma):
 
     def full(p):
         values = dict(fixed)
-        values.update(zip(free, p))
+        values.update(zip(free, p, strict=True))
         return [values[k] for k in names]
 
     def parameters(p):
@@ -365,7 +365,7 @@ def _fit_letter(data, fixed, sigma, absolute_sigma):
                         xtol=1e-12, ftol=1e-12, max_nfev=2000)
     std, chi2, dof = _covariance_std(res, absolute_sigma)
     estimates = []
-    fitted = dict(zip(free, zip(res.x, std)))
+    fitted = dict(zip(free, zip(res.x, std, strict=True), strict=True))
     for k in names:
         if k in fitted:
             estimates.append(Estimate(k, float(fitted[k][0]), float(fitted[k][1])))
@@ -457,7 +457,7 @@ def plot_residuals(result: FitResult, path) -> Path:
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6),
                              constrained_layout=True)
     cmap = plt.get_cmap("coolwarm")
-    for ax, (column, label) in zip(np.atleast_1d(axes), panels):
+    for ax, (column, label) in zip(np.atleast_1d(axes), panels, strict=True):
         for r, group in rows.groupby("r_g"):
             ax.plot(group["nu"], group[column], "o", color=cmap((r + 1) / 2), ms=4,
                     label=f"r_g = {r:g}")
@@ -483,7 +483,7 @@ def plot_parameters(result: FitResult, path) -> Path | None:
     if result.form != "constant" or not groups:
         return None
     fig, axes = plt.subplots(1, 2, figsize=(8.4, 3.6), constrained_layout=True)
-    for ax, symbol in zip(axes, ("phi", "psi")):
+    for ax, symbol in zip(axes, ("phi", "psi"), strict=True):
         est = [e for e in result.estimates if e.name.startswith(symbol + "[")]
         ax.errorbar(range(len(est)), [e.value for e in est], yerr=[e.std for e in est],
                     fmt="o", capsize=3)

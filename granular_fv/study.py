@@ -39,7 +39,6 @@ import tomllib
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import h5py
 import numpy as np
@@ -214,7 +213,8 @@ def expand_points(source: str, axes, zip_groups) -> list[dict]:
         if group in seen:
             continue
         seen.add(group)
-        factors.append([dict(zip(group, combo)) for combo in zip(*(values[g] for g in group))])
+        combos = zip(*(values[g] for g in group), strict=True)
+        factors.append([dict(zip(group, combo, strict=True)) for combo in combos])
     points = []
     for combo in itertools.product(*factors):
         merged = {}
@@ -502,7 +502,7 @@ def _run_dask(tasks, address: str, on_done) -> list[int]:
         futures = client.map(run_point, tasks, pure=False,
                              key=[f"granular_fv-point-{t['index']}-{t['fingerprint']}-"
                                   f"{os.getpid()}-{time.time_ns()}" for t in tasks])
-        index = {f.key: t["index"] for f, t in zip(futures, tasks)}
+        index = {f.key: t["index"] for f, t in zip(futures, tasks, strict=True)}
         for future in as_completed(futures, loop=client.loop):
             try:
                 on_done(future.result())

@@ -35,7 +35,7 @@ PANELS = (("S", "alignment S"), ("theta", "director angle theta [deg]"),
 def plot_homogeneous(table, path: Path) -> Path:
     fig, axes = plt.subplots(2, 2, figsize=(9, 7), constrained_layout=True)
     cmap = plt.get_cmap("coolwarm")
-    for ax, (column, label) in zip(axes.flat, PANELS):
+    for ax, (column, label) in zip(axes.flat, PANELS, strict=True):
         for (mode, r), group in table.groupby(["temperature.mode", "material.aspect_ratio"]):
             group = group.sort_values("flow.nu")
             ax.plot(group["flow.nu"], group[column], "-" if mode == "balance" else "--",
@@ -57,7 +57,7 @@ def plot_shear_cell(table, path: Path) -> Path:
     fig, axes = plt.subplots(2, 2, figsize=(9, 7), constrained_layout=True)
     cmap = plt.get_cmap("viridis")
     levels = sorted(table["walls.specularity"].unique())
-    for ax, (column, label) in zip(axes.flat, PANELS):
+    for ax, (column, label) in zip(axes.flat, PANELS, strict=True):
         for k, (phi_w, group) in enumerate(table.groupby("walls.specularity")):
             group = group.sort_values("flow.nu")
             ax.plot(group["flow.nu"], group[column], "-o", ms=3,
