@@ -174,10 +174,10 @@ class OutputSection:
 class SolverSection:
     """Nonlinear sweeps and the linear solver."""
 
-    sweep_tol: float = key(1e-10, low=0.0, low_open=True,
-                           doc="sweeps stop when the scaled update is below this")
+    sweep_tol: float = key(1e-6, low=0.0, low_open=True,
+                           doc="sweeps stop when the scaled update is below this and below "
+                               "1% of the step's change")
     max_sweeps: int = key(12, low=1, doc="sweeps per step before the step is cut")
-    convection: str = key("central", choices=("central", "upwind"), doc="convection scheme")
 
 
 SECTIONS: dict[str, type] = {

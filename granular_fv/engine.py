@@ -1,0 +1,537 @@
+"""The finite-volume engine: the balance laws of SPEC section 3.1 as one FiPy system.
+
+The nine unknowns ``nu, vx, vy, T, Axx, Ayy, Axy, Axz, Ayz`` live in one
+vector ``CellVariable`` (one sparse LU solve per sweep couples them all).
+Each sweep linearises the discrete equations about the latest iterate q0 and
+solves
+
+    TransientTerm(m) + CoupledCentralConvectionTerm(c)
+        == DiffusionTerm(K) + FullyImplicitSourceTerm(R) + s
+
+with per-face (K, c) and per-cell (m, R, s) coefficient arrays refreshed in
+place.  Every linearisation is written as ``J (q - q0)`` plus the exact
+discrete operator at q0, so a converged sweep solves the nonlinear discrete
+equations exactly; the table below lists which parts sit in the matrix.
+
+==============================  =========================================  =======================
+continuous term                 FiPy term                                  implicit in
+==============================  =========================================  =======================
+d nu/dt + d(nu v_y)/dy          Transient + Convection (nu,nu) & (nu,vy)   nu, v_y (Newton)
+rho nu Dv/Dt                    Transient(rho nu) + Convection by mass     v (Picard in nu, v)
+                                flux with div-correction source
+-d sigma_iy/dy, viscous part    Diffusion (vi,vk) with K_ik = -d sigma_iy  v_x, v_y
+                                / d(dv_k/dy) from :func:`stress.stress`
+-dp/dy                          Convection (vy,T), (vy,nu)                 T, nu (Newton)
+rho nu g                        ImplicitSource (vi,nu)                     nu
+(3/2) rho nu DT/Dt              Transient + Convection as for v            T
+div(kappa grad T)               Diffusion (T,T)                            T
+-sigma:D                        explicit source                            (lagged)
+-Gamma ~ T^(3/2)                ImplicitSource (T,T) + source (Newton)     T
+Eq. 10 rate R(A, L, T)          ImplicitSource 5x5 Jacobian + source       A (Newton, exact: R is
+                                                                           quadratic in A)
+==============================  =========================================  =======================
+
+The mesh is ``fipy.Grid1D`` whose coordinate is the physical y (the gradient
+direction, SPEC section 2); walls are at y = 0 ("bottom") and y = H ("top").
+Conventions: :mod:`granular_fv.tensors`.  Boundary closures:
+:mod:`granular_fv.boundaries`.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import fipy
+import numpy as np
+
+from granular_fv import closures
+from granular_fv.boundaries import WallCondition, wall_closures
+from granular_fv.fields import (
+    A_ROWS,
+    NF,
+    NU,
+    TEMP,
+    VELOCITY_AXIS,
+    VELOCITY_ROWS,
+    VX,
+    VY,
+)
+from granular_fv.fipy_terms import (
+    CoupledCentralConvectionTerm,
+    FullyImplicitSourceTerm,
+    linear_solver,
+)
+from granular_fv.material import Material
+from granular_fv.orientation import OrientationParameters, orientation_rate
+from granular_fv.stress import stress, stress_working
+from granular_fv.tensors import pack_orientation, unpack_orientation
+
+log = logging.getLogger(__name__)
+
+#: The mesh coordinate is the physical y.
+GRADIENT_AXIS = 1
+#: Sweeps also stop only once the update is below this fraction of the step's change ...
+CHANGE_FRACTION = 1e-2
+#: ... or below this absolute scaled update (round-off of the direct solve).
+UPDATE_FLOOR = 1e-13
+#: Step of the central differences in nu (closures are smooth away from nu = 0.4).
+H_NU = 1e-7
+ISOTROPIC = np.array([1.0, 1.0, 0.0, 0.0, 0.0]) / 3.0 * np.array([1, 1, 0, 0, 0])
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """Nonlinear sweep control."""
+
+    tolerance: float = 1e-6  # stop when the scaled update max|dq|/scale is below this
+    max_sweeps: int = 12  # give up (the step is then cut) after this many sweeps
+
+
+class Geometry1D:
+    """Uniform 1D cell layout along y: face averages, gradients and divergences.
+
+    Faces ``0..n`` (0 and n are the walls), cells ``0..n-1``.
+    """
+
+    def __init__(self, ny: int, height: float):
+        self.n = ny
+        self.height = height
+        self.dy = height / ny
+        self.y = (np.arange(ny) + 0.5) * self.dy
+        self.y_faces = np.arange(ny + 1) * self.dy
+
+    def face_average(self, cell: np.ndarray, bottom=None, top=None) -> np.ndarray:
+        """Face values (..., n+1): interior arithmetic means; walls: given or cell value."""
+        face = np.empty(cell.shape[:-1] + (self.n + 1,))
+        face[..., 1:-1] = 0.5 * (cell[..., 1:] + cell[..., :-1])
+        face[..., 0] = cell[..., 0] if bottom is None else bottom
+        face[..., -1] = cell[..., -1] if top is None else top
+        return face
+
+    def divergence(self, flux: np.ndarray) -> np.ndarray:
+        """Cell divergence of face fluxes along +y (..., n+1) -> (..., n)."""
+        return (flux[..., 1:] - flux[..., :-1]) / self.dy
+
+    def cell_gradient(self, face_values: np.ndarray) -> np.ndarray:
+        """Cell-centred d/dy from face values (Gauss)."""
+        return self.divergence(face_values)
+
+    def face_difference(self, cell: np.ndarray) -> np.ndarray:
+        """Compact d/dy at faces (..., n+1); zero at the walls."""
+        g = np.zeros(cell.shape[:-1] + (self.n + 1,))
+        g[..., 1:-1] = (cell[..., 1:] - cell[..., :-1]) / self.dy
+        return g
+
+
+class Engine:
+    """Coupled implicit finite-volume system for the nine fields on a 1D mesh."""
+
+    def __init__(self, material: Material, orientation: OrientationParameters, ny: int,
+                 height: float, walls: tuple[WallCondition, WallCondition],
+                 gravity=(0.0, 0.0), sweep: SweepSettings = SweepSettings(),
+                 source: Callable[[float, np.ndarray], np.ndarray] | None = None):
+        self.material = material
+        self.orientation = orientation
+        self.geometry = Geometry1D(ny, height)
+        self.walls = walls
+        self.gravity = np.asarray(gravity, dtype=float)
+        self.sweep_settings = sweep
+        self.source = source  # extra volumetric source (9, n) at time t, y (manufactured tests)
+        self.phi = float(orientation.alignment(material.aspect_ratio))
+        self.mesh = fipy.Grid1D(nx=ny, dx=self.geometry.dy)
+        n, nf = ny, ny + 1
+        self.q = fipy.CellVariable(mesh=self.mesh, elementshape=(NF,), value=0.0, hasOld=True)
+        self._m = fipy.CellVariable(mesh=self.mesh, elementshape=(NF,), value=1.0)
+        self._k = fipy.FaceVariable(mesh=self.mesh, elementshape=(NF, NF), value=0.0)
+        self._c = fipy.FaceVariable(mesh=self.mesh, elementshape=(1, NF, NF), value=0.0)
+        self._r = fipy.CellVariable(mesh=self.mesh, elementshape=(NF, NF), value=0.0)
+        self._s = fipy.CellVariable(mesh=self.mesh, elementshape=(NF,), value=0.0)
+        self.equation = (fipy.TransientTerm(coeff=self._m)
+                         + CoupledCentralConvectionTerm(coeff=self._c)
+                         == fipy.DiffusionTerm(coeff=self._k)
+                         + FullyImplicitSourceTerm(coeff=self._r) + self._s)
+        self.solver = linear_solver()
+        self._constrain(nf)
+        self._shape = (n, nf)
+
+    # -- boundary constraints ----------------------------------------------
+
+    def _constrain(self, nf: int) -> None:
+        """Dirichlet data: v_y = 0 on walls, v_x at no-slip walls, T at fixed-T walls."""
+        for face, wall in ((0, self.walls[0]), (nf - 1, self.walls[1])):
+            for row, value in ((VY, 0.0),
+                               (VX, wall.wall_velocity if wall.velocity == "no_slip" else None),
+                               (TEMP, wall.wall_temperature if wall.temperature == "fixed"
+                                else None)):
+                if value is None:
+                    continue
+                mask = np.zeros((NF, nf), bool)
+                mask[row, face] = True
+                self.q.constrain(value, where=mask)
+
+    def wall_value(self, row: int, side: int):
+        """The Dirichlet value of a field at a wall (side 0 bottom, 1 top), or None."""
+        wall = self.walls[side]
+        if row == VY:
+            return 0.0
+        if row == VX and wall.velocity == "no_slip":
+            return wall.wall_velocity
+        if row == TEMP and wall.temperature == "fixed":
+            return wall.wall_temperature
+        return None
+
+    # -- state ----------------------------------------------------------------
+
+    @property
+    def state(self) -> np.ndarray:
+        """The current fields (9, n) as a copy."""
+        return np.array(self.q.value, dtype=float)
+
+    def set_state(self, q: np.ndarray) -> None:
+        self.q.setValue(np.asarray(q, dtype=float))
+
+    # -- the discrete operator ----------------------------------------------
+
+    def face_state(self, q: np.ndarray, slip: np.ndarray | None = None) -> np.ndarray:
+        """Face values of all fields (9, n+1): averages, Dirichlet data on walls."""
+        g = self.geometry
+        qf = np.empty((NF, g.n + 1))
+        for row in range(NF):
+            b, t = self.wall_value(row, 0), self.wall_value(row, 1)
+            if row == VX and slip is not None:
+                b = slip[0] if b is None else b
+                t = slip[1] if t is None else t
+            qf[row] = g.face_average(q[row], b, t)
+        return qf
+
+    def velocity_gradient(self, qf: np.ndarray) -> np.ndarray:
+        """L (n, 3, 3) at cells from face velocities: only dv_x/dy and dv_y/dy."""
+        g = self.geometry
+        grad = np.zeros((g.n, 3, 3))
+        for row in VELOCITY_ROWS:
+            grad[:, VELOCITY_AXIS[row], GRADIENT_AXIS] = g.cell_gradient(qf[row])
+        return grad
+
+    def viscous_coefficients(self, nu, temperature, a5) -> np.ndarray:
+        """K[i, k] = -d sigma_iy / d(dv_k/dy) (2, 2, ...) from Eq. 4 (sigma is linear in L)."""
+        m = self.material
+        a = unpack_orientation(np.moveaxis(a5, 0, -1))
+        eta = closures.shear_viscosity(nu, temperature, m)
+        lam = closures.bulk_viscosity(nu, temperature, m)
+        base = stress(np.zeros(a.shape), a, 0.0, eta, lam, m.alpha)
+        k = np.empty((2, 2) + np.shape(nu))
+        for kcol, row in enumerate(VELOCITY_ROWS):
+            unit = np.zeros(a.shape)
+            unit[..., VELOCITY_AXIS[row], GRADIENT_AXIS] = 1.0
+            d = 0.5 * (unit + np.swapaxes(unit, -1, -2))
+            sig = stress(d, a, 0.0, eta, lam, m.alpha) - base
+            for irow, vrow in enumerate(VELOCITY_ROWS):
+                k[irow, kcol] = -sig[..., VELOCITY_AXIS[vrow], GRADIENT_AXIS]
+        return k
+
+    def _orientation_linearisation(self, a5, grad, temperature, psi):
+        """Eq. 10 rate R(a5) (5, n) and its exact Jacobian dR/da (5, 5, n).
+
+        R is quadratic in the five components, so a central difference with a
+        unit step is exact to round-off.
+        """
+        d = self.material.diameter
+
+        def rate(comp):
+            return pack_orientation(orientation_rate(unpack_orientation(comp.T), grad,
+                                                     temperature, d, self.phi, psi)).T
+
+        r0 = rate(a5)
+        jac = np.empty((5, 5, a5.shape[1]))
+        for col in range(5):
+            step = np.zeros((5, 1))
+            step[col] = 1.0
+            jac[:, col] = 0.5 * (rate(a5 + step) - rate(a5 - step))
+        return r0, jac
+
+    def assemble(self, q0: np.ndarray, t_new: float, dt: float | None = None) -> dict:
+        """Refresh every coefficient array from the iterate q0 (9, n).
+
+        Returns the face and cell quantities of the exact discrete operator at
+        q0 (used for diagnostics and the tests).
+        """
+        g, m = self.geometry, self.material
+        n, nf = self._shape
+        rho = m.density
+        nu, vy, temp = q0[NU], q0[VY], q0[TEMP]
+        a5 = q0[A_ROWS]
+
+        # wall closures need the wall-face slip velocity (Johnson-Jackson)
+        qf_guess = self.face_state(q0)
+        k_face_guess = self.viscous_coefficients(qf_guess[NU], qf_guess[TEMP], qf_guess[A_ROWS])
+        wall = wall_closures(self.walls, q0, k_face_guess[0, 0, [0, -1]], g.dy, m)
+        qf = self.face_state(q0, slip=wall.slip_face_velocity)
+        nu_f, vy_f, temp_f = qf[NU], qf[VY], qf[TEMP]
+        k_face = self.viscous_coefficients(nu_f, temp_f, qf[A_ROWS])
+        grad = self.velocity_gradient(qf)
+        psi = self.orientation.relaxation(nu, m.aspect_ratio)
+
+        trans = np.ones((NF, n))
+        diff = np.zeros((NF, NF, nf))
+        conv = np.zeros((NF, NF, nf))
+        src_m = np.zeros((NF, NF, n))
+        src = np.zeros((NF, n))
+        interior = np.ones(nf)
+        interior[[0, -1]] = 0.0
+
+        # -- mass: d nu/dt + d(nu vy)/dy + d F_smooth/dy = 0 --------------------
+        conv[NU, NU] += vy_f * interior
+        conv[NU, VY] += nu_f * interior
+        src[NU] += g.divergence(nu_f * vy_f * interior)
+        pf = closures.pressure_factor(nu, m.restitution, m.nu_c)
+        p = rho * temp * pf
+        p_nu_f = g.face_average(rho * temp * _pressure_factor_derivative(nu, m))
+        c_temp_f = g.face_average(rho * pf)
+
+        # -- momentum ------------------------------------------------------------
+        mass_flux_f = rho * nu_f * vy_f * interior
+        div_mass = g.divergence(mass_flux_f)
+        for i, row in enumerate(VELOCITY_ROWS):
+            trans[row] = rho * nu
+            conv[row, row] += mass_flux_f
+            src_m[row, row] += div_mass
+            for k, col in enumerate(VELOCITY_ROWS):
+                diff[row, col] += k_face[i, k]
+            src_m[row, NU] += rho * self.gravity[VELOCITY_AXIS[row]]
+        # Newton in nu, T and A of the viscous momentum flux sigma_iy, inside
+        # and on the walls (where the face state is the wall cell's)
+        dv_f = np.array([g.face_difference(q0[row]) for row in VELOCITY_ROWS])
+        wall_dv = self._wall_gradients(q0, qf)
+        for col in (NU, TEMP) + tuple(range(A_ROWS.start, A_ROWS.stop)):
+            dk = self._face_state_derivative(self.viscous_coefficients, qf, col)
+            dsigma = -np.einsum("ikf,kf->if", dk, dv_f)
+            for i, row in enumerate(VELOCITY_ROWS):
+                self._flux_coupling(conv, src, row, col, dsigma[i], q0, interior)
+                for side, (face, cell) in enumerate(((0, 0), (nf - 1, n - 1))):
+                    if col == TEMP and self.wall_value(TEMP, side) is not None:
+                        continue
+                    inflow = np.dot(dk[i, :, face], wall_dv[side]) / g.dy
+                    self._local_coupling(src_m, src, row, col, inflow, q0, cell)
+        # pressure: -dp/dy with p_f ~ rho pf(nu0)_f T_f + p_nu,f (nu_f - nu0_f)
+        conv[VY, TEMP] += c_temp_f * interior
+        conv[VY, NU] += p_nu_f * interior
+        src[VY] += g.divergence(p_nu_f * nu_f * interior)
+        # wall faces carry the cell pressure (zero normal gradient), implicit in the
+        # wall cell: -(n p_P)/dy with the outward normal n = -1 (bottom), +1 (top)
+        dpf = _pressure_factor_derivative(nu, m)
+        for cell, normal in ((0, -1.0), (n - 1, 1.0)):
+            src_m[VY, TEMP, cell] -= normal * rho * pf[cell] / g.dy
+            self._local_coupling(src_m, src, VY, NU, -normal * rho * temp[cell] * dpf[cell] / g.dy,
+                                 q0, cell)
+        # free-slip / Johnson-Jackson walls: no viscous cross flux through the wall
+        for face, w in ((0, self.walls[0]), (nf - 1, self.walls[1])):
+            if w.velocity != "no_slip":
+                diff[VX, VY, face] = 0.0
+
+        # -- energy ----------------------------------------------------------------
+        trans[TEMP] = 1.5 * rho * nu
+        conv[TEMP, TEMP] += 1.5 * mass_flux_f
+        src_m[TEMP, TEMP] += 1.5 * div_mass
+        kappa_f = closures.conductivity(nu_f, temp_f, m)
+        diff[TEMP, TEMP] += kappa_f
+        # Newton in T and nu of the conductive flux -kappa dT/dy
+        dtemp_f = g.face_difference(temp)
+        for col in (NU, TEMP):
+            dkappa = self._face_state_derivative(
+                lambda nu_, t_, _a: closures.conductivity(nu_, t_, m), qf, col)
+            self._flux_coupling(conv, src, TEMP, col, -dkappa * dtemp_f, q0, interior)
+        a_cell = unpack_orientation(a5.T)
+        d_cell = 0.5 * (grad + np.swapaxes(grad, -1, -2))
+        sigma = stress(d_cell, a_cell, p, closures.shear_viscosity(nu, temp, m),
+                       closures.bulk_viscosity(nu, temp, m), m.alpha)
+        production = stress_working(sigma, d_cell)
+        dissipation = closures.collisional_dissipation(nu, temp, m)
+        # Newton in T: the pressure working -p tr D is linear in T, the viscous
+        # working scales with T^(1/2) and Gamma with T^(3/2)
+        pressure_working = -p * np.trace(d_cell, axis1=-2, axis2=-1)
+        viscous_working = production - pressure_working
+        src[TEMP] += 0.5 * viscous_working + 0.5 * dissipation
+        src_m[TEMP, TEMP] += (pressure_working + 0.5 * viscous_working
+                              - 1.5 * dissipation) / temp
+        # Newton in nu of the local energy sources (g0 is steep in dense flow)
+        net = [self._working(nu + sgn * H_NU, temp, a_cell, grad)
+               - closures.collisional_dissipation(nu + sgn * H_NU, temp, m)
+               for sgn in (1.0, -1.0)]
+        self._local_coupling(src_m, src, TEMP, NU, (net[0] - net[1]) / (2 * H_NU), q0)
+        # Newton in the velocity gradients: -sigma:D is quadratic in L, so a
+        # unit central difference gives d(-sigma:D)/d(dv_k/dy) exactly
+        for row in VELOCITY_ROWS:
+            unit = np.zeros_like(grad)
+            unit[:, VELOCITY_AXIS[row], GRADIENT_AXIS] = 1.0
+            slope = 0.5 * (self._working(nu, temp, a_cell, grad + unit)
+                           - self._working(nu, temp, a_cell, grad - unit))
+            self._gradient_coupling(conv, src_m, src, TEMP, row, slope, q0, interior)
+
+        # -- orientation (Eq. 10) -----------------------------------------------------
+        rate, jac = self._orientation_linearisation(a5, grad, temp, psi)
+        for i in range(5):
+            row = A_ROWS.start + i
+            conv[row, row] += vy_f * interior
+            src_m[row, row] += g.divergence(vy_f * interior)
+            src_m[A_ROWS.start:A_ROWS.stop, row] += jac[:, i]
+        src[A_ROWS] += rate - np.einsum("ijn,jn->in", jac, a5)
+        # Newton in T (relaxation ~ T^(1/2)), nu (psi(nu)) and L (the rate is linear in L)
+        d_rate_d_temp = -0.5 * psi * np.sqrt(temp) / m.diameter / temp * (
+            a5 - ISOTROPIC[:, None])
+        psi_pm = [self.orientation.relaxation(nu + sgn * H_NU, m.aspect_ratio)
+                  for sgn in (1.0, -1.0)]
+        d_rate_d_nu = -(psi_pm[0] - psi_pm[1]) / (2 * H_NU) * np.sqrt(temp) / m.diameter * (
+            a5 - ISOTROPIC[:, None])
+        for i in range(5):
+            row = A_ROWS.start + i
+            self._local_coupling(src_m, src, row, TEMP, d_rate_d_temp[i], q0)
+            self._local_coupling(src_m, src, row, NU, d_rate_d_nu[i], q0)
+        for col in VELOCITY_ROWS:
+            unit = np.zeros_like(grad)
+            unit[:, VELOCITY_AXIS[col], GRADIENT_AXIS] = 1.0
+            d_rate = self._orientation_linearisation(a5, grad + unit, temp, psi)[0] - rate
+            for i in range(5):
+                self._gradient_coupling(conv, src_m, src, A_ROWS.start + i, col, d_rate[i], q0,
+                                        interior)
+
+        # -- Newton in nu of the inertia rho nu dq/dt -----------------------------------
+        if dt is not None:
+            for row in (VX, VY, TEMP):
+                rate_old = (q0[row] - self.q.old.value[row]) / dt
+                self._local_coupling(src_m, src, row, NU, -trans[row] / nu * rate_old, q0)
+
+        # -- walls (Johnson-Jackson traction and energy flux, per unit volume) -------
+        src_m[VX, VX] += wall.momentum_implicit
+        src[VX] += wall.momentum_explicit
+        src_m[TEMP, TEMP] += wall.energy_implicit
+        src[TEMP] += wall.energy_explicit
+
+        if self.source is not None:
+            src += self.source(t_new, g.y)
+
+        self._m.setValue(trans)
+        self._k.setValue(diff)
+        self._c.setValue(conv[None])
+        self._r.setValue(src_m)
+        self._s.setValue(src)
+        return {"face_state": qf, "viscous": k_face, "grad": grad, "sigma": sigma,
+                "production": production, "dissipation": dissipation, "wall": wall,
+                "mass_flux": mass_flux_f / rho}
+
+    def _working(self, nu, temp, a_cell, grad):
+        """-sigma:D at cells for velocity gradients grad (n, 3, 3)."""
+        m = self.material
+        d = 0.5 * (grad + np.swapaxes(grad, -1, -2))
+        sigma = stress(d, a_cell, closures.pressure(nu, temp, m),
+                       closures.shear_viscosity(nu, temp, m),
+                       closures.bulk_viscosity(nu, temp, m), m.alpha)
+        return stress_working(sigma, d)
+
+    def _local_coupling(self, src_m, src, row, col, slope, q0, cell=slice(None)):
+        """Make a cell source ``slope * q_col`` implicit (deferred correction)."""
+        src_m[row, col, cell] += slope
+        src[row, cell] -= slope * q0[col, cell]
+
+    @staticmethod
+    def _face_state_derivative(fn, qf, col):
+        """d fn(nu_f, T_f, A_f)/d q_col,f by central differences (exact where fn is linear)."""
+        step = np.zeros_like(qf)
+        step[col] = 1.0 if col >= A_ROWS.start else 1e-6 * np.abs(qf[col])
+        plus, minus = qf + step, qf - step
+        args = lambda q: (q[NU], q[TEMP], q[A_ROWS])  # noqa: E731
+        return (fn(*args(plus)) - fn(*args(minus))) / (2.0 * step[col])
+
+    def _wall_gradients(self, q0, qf):
+        """(v_w - v_P)/(dy/2) (inward, per velocity component) at the two walls.
+
+        Zero for components without Dirichlet data there (FiPy adds no flux).
+        """
+        g = self.geometry
+        out = np.zeros((2, len(VELOCITY_ROWS)))
+        for side, cell in ((0, 0), (1, g.n - 1)):
+            for k, row in enumerate(VELOCITY_ROWS):
+                if self.wall_value(row, side) is not None:
+                    out[side, k] = (qf[row, -side] - q0[row, cell]) / (0.5 * g.dy)
+        return out
+
+    def _flux_coupling(self, conv, src, row, col, slope_f, q0, interior):
+        """Make a face flux ``slope_f * q_col,f`` (left-hand side) implicit, keeping its value.
+
+        A central convection term in (row, col) and, as explicit source, the
+        same flux at q0 with the opposite sign (deferred correction).
+        """
+        g = self.geometry
+        c = slope_f * interior
+        conv[row, col] += c
+        src[row] += g.divergence(c * g.face_average(q0[col]))
+
+    def _gradient_coupling(self, conv, src_m, src, row, col, slope, q0, interior):
+        """Make ``slope * d q_col/dy`` in equation ``row`` implicit, keeping its value.
+
+        Written as ``d(slope q)/dy - q d slope/dy`` (a central convection term
+        and a cell source, zero flux on the walls), minus the same operator at
+        q0 as an explicit source: a converged sweep is unchanged, only the
+        coupling is now in the matrix (deferred correction).
+        """
+        g = self.geometry
+        slope_f = g.face_average(slope) * interior
+        div_slope = g.divergence(slope_f)
+        conv[row, col] -= slope_f
+        src_m[row, col] -= div_slope
+        src[row] -= g.divergence(slope_f * g.face_average(q0[col])) - q0[col] * div_slope
+
+    def face_shear_stress(self, q: np.ndarray) -> np.ndarray:
+        """tau = -sigma_xy at every face (n+1) as the discrete x-momentum flux."""
+        g = self.geometry
+        op = self.assemble(q, 0.0)
+        qf, k = op["face_state"], op["viscous"]
+        dvx = np.empty(g.n + 1)
+        dvy = np.empty(g.n + 1)
+        for arr, row in ((dvx, VX), (dvy, VY)):
+            arr[1:-1] = (q[row, 1:] - q[row, :-1]) / g.dy
+            arr[0] = (q[row, 0] - qf[row, 0]) / (0.5 * g.dy)
+            arr[-1] = (qf[row, -1] - q[row, -1]) / (0.5 * g.dy)
+        tau = k[0, 0] * dvx + k[0, 1] * dvy
+        # walls without no-slip: the traction is the Johnson-Jackson closure
+        for side, face in ((0, 0), (1, -1)):
+            if self.walls[side].velocity != "no_slip":
+                tau[face] = op["wall"].traction[side]
+        return tau
+
+    # -- one implicit step --------------------------------------------------------
+
+    def step(self, dt: float, t_new: float, scales: np.ndarray):
+        """Backward-Euler step from the current (old) state to t_new = t + dt.
+
+        Sweeps until the largest scaled update is below the tolerance, and
+        below ``CHANGE_FRACTION`` of the step's own change (so that slow
+        approaches to a steady state are resolved), but never below
+        ``UPDATE_FLOOR`` (round-off).
+        Returns (converged, sweeps, residual, update).  On return the
+        variable holds the last iterate; the caller accepts or restores it.
+        """
+        self.q.updateOld()
+        update = np.inf
+        residual = np.nan
+        for sweep in range(1, self.sweep_settings.max_sweeps + 1):
+            q0 = self.state
+            self.assemble(q0, t_new, dt)
+            residual = float(self.equation.sweep(var=self.q, dt=dt, solver=self.solver))
+            q1 = self.state
+            if not np.all(np.isfinite(q1)):
+                return False, sweep, residual, np.inf
+            update = float(np.max(np.abs(q1 - q0) / scales[:, None]))
+            change = float(np.max(np.abs(q1 - self.q.old.value) / scales[:, None]))
+            if update < max(UPDATE_FLOOR, min(self.sweep_settings.tolerance,
+                                              CHANGE_FRACTION * change)):
+                return True, sweep, residual, update
+        return False, self.sweep_settings.max_sweeps, residual, update
+
+
+def _pressure_factor_derivative(nu, m: Material):
+    """d/d nu of closures.pressure_factor: 1 + 4(1+e) nu g0 + 2(1+e) nu^2 g0'."""
+    e = m.restitution
+    g0 = closures.radial_distribution(nu, m.nu_c)
+    dg0 = closures.radial_distribution_derivative(nu, m.nu_c)
+    return 1.0 + 2.0 * (1.0 + e) * (2.0 * nu * g0 + nu**2 * dg0)
