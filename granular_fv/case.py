@@ -168,6 +168,7 @@ class OutputSection:
 
     every: float = key(0.01, low=0.0, low_open=True, unit="s", doc="simulated time between snapshots")
     progress: float = key(2.0, low=0.0, unit="s", doc="wall time between progress lines (0: off)")
+    exact_times: bool = key(False, doc="engine cases: shorten steps to land on output times")
 
 
 @dataclass(frozen=True)
@@ -286,8 +287,12 @@ def _check_value(where: str, name: str, value, f: dataclasses.Field):
     meta = f.metadata
     allowed = _allowed_types(f.type)
     what = f"{where}: key {name} = {value!r}"
-    if isinstance(value, bool) and bool not in allowed:
-        raise CaseError(f"{what}: expected a number or string, not a boolean")
+    if isinstance(value, bool):
+        if bool not in allowed:
+            raise CaseError(f"{what}: expected a number or string, not a boolean")
+        return value
+    if bool in allowed and not isinstance(value, bool):
+        raise CaseError(f"{what}: expected true or false")
     if isinstance(value, str):
         if str not in allowed:
             raise CaseError(f"{what}: expected a number {_fmt_range(meta)}, got a string")

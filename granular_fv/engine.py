@@ -17,6 +17,8 @@ equations exactly; the table below lists which parts sit in the matrix.
 continuous term                 FiPy term                                  implicit in
 ==============================  =========================================  =======================
 d nu/dt + d(nu v_y)/dy          Transient + Convection (nu,nu) & (nu,vy)   nu, v_y (Newton)
+pressure smoothing d F/dy       Diffusion (nu,nu), (nu,T) + Convection     nu, T, G
+                                (nu,G); G = dp/dy is a tenth unknown
 rho nu Dv/Dt                    Transient(rho nu) + Convection by mass     v (Picard in nu, v)
                                 flux with div-correction source
 -d sigma_iy/dy, viscous part    Diffusion (vi,vk) with K_ik = -d sigma_iy  v_x, v_y
@@ -50,6 +52,7 @@ from granular_fv import closures
 from granular_fv.boundaries import WallCondition, wall_closures
 from granular_fv.fields import (
     A_ROWS,
+    DPDY,
     NF,
     NU,
     TEMP,
@@ -86,6 +89,7 @@ class SweepSettings:
 
     tolerance: float = 1e-6  # stop when the scaled update max|dq|/scale is below this
     max_sweeps: int = 12  # give up (the step is then cut) after this many sweeps
+    smoothing: float = 0.5  # pressure-smoothing coefficient xi: D = xi dy / (rho_p c)
 
 
 class Geometry1D:
@@ -280,17 +284,28 @@ class Engine:
         interior = np.ones(nf)
         interior[[0, -1]] = 0.0
 
-        # -- mass: d nu/dt + d(nu vy)/dy + d F_smooth/dy = 0 --------------------
+        # -- mass: d nu/dt + d(nu vy + F)/dy = 0 -----------------------------------
         conv[NU, NU] += vy_f * interior
         conv[NU, VY] += nu_f * interior
         src[NU] += g.divergence(nu_f * vy_f * interior)
         pf = closures.pressure_factor(nu, m.restitution, m.nu_c)
         p = rho * temp * pf
-        p_nu_f = g.face_average(rho * temp * _pressure_factor_derivative(nu, m))
+        dpf = _pressure_factor_derivative(nu, m)
+        p_nu_f = g.face_average(rho * temp * dpf)
         c_temp_f = g.face_average(rho * pf)
+        # pressure smoothing (Rhie & Chow 1983): F = -D [dp/dy|compact - mean of the
+        # cell gradients G], with G an unknown of its own so that all of F is implicit
+        sound_f = np.sqrt(g.face_average(temp * dpf))
+        d_smooth = self.sweep_settings.smoothing * g.dy / (rho * sound_f) * interior
+        smooth_flux = -d_smooth * (g.face_difference(p) - g.face_average(q0[DPDY]))
+        diff[NU, NU] += d_smooth * p_nu_f
+        diff[NU, TEMP] += d_smooth * c_temp_f
+        conv[NU, DPDY] += d_smooth
+        src[NU] += g.divergence(d_smooth * (g.face_difference(p) - p_nu_f * g.face_difference(nu)
+                                            - c_temp_f * g.face_difference(temp)))
 
         # -- momentum ------------------------------------------------------------
-        mass_flux_f = rho * nu_f * vy_f * interior
+        mass_flux_f = rho * (nu_f * vy_f * interior + smooth_flux)
         div_mass = g.divergence(mass_flux_f)
         for i, row in enumerate(VELOCITY_ROWS):
             trans[row] = rho * nu
@@ -313,17 +328,11 @@ class Engine:
                         continue
                     inflow = np.dot(dk[i, :, face], wall_dv[side]) / g.dy
                     self._local_coupling(src_m, src, row, col, inflow, q0, cell)
-        # pressure: -dp/dy with p_f ~ rho pf(nu0)_f T_f + p_nu,f (nu_f - nu0_f)
-        conv[VY, TEMP] += c_temp_f * interior
-        conv[VY, NU] += p_nu_f * interior
-        src[VY] += g.divergence(p_nu_f * nu_f * interior)
-        # wall faces carry the cell pressure (zero normal gradient), implicit in the
-        # wall cell: -(n p_P)/dy with the outward normal n = -1 (bottom), +1 (top)
-        dpf = _pressure_factor_derivative(nu, m)
-        for cell, normal in ((0, -1.0), (n - 1, 1.0)):
-            src_m[VY, TEMP, cell] -= normal * rho * pf[cell] / g.dy
-            self._local_coupling(src_m, src, VY, NU, -normal * rho * temp[cell] * dpf[cell] / g.dy,
-                                 q0, cell)
+        # pressure: -dp/dy; the same discrete gradient defines the auxiliary row G
+        for row in (VY, DPDY):
+            self._pressure_gradient(conv, src_m, src, row, q0, interior)
+        src_m[DPDY, DPDY] += 1.0
+        trans[DPDY] = 0.0
         # free-slip / Johnson-Jackson walls: no viscous cross flux through the wall
         for face, w in ((0, self.walls[0]), (nf - 1, self.walls[1])):
             if w.velocity != "no_slip":
@@ -428,6 +437,26 @@ class Engine:
                        closures.bulk_viscosity(nu, temp, m), m.alpha)
         return stress_working(sigma, d)
 
+    def _pressure_gradient(self, conv, src_m, src, row, q0, interior):
+        """Add +dp/dy (p = rho_p pf(nu) T) to the left-hand side of ``row``.
+
+        Interior faces carry the mean of the two cell pressures, linearised as
+        ``rho pf(nu0)_f T_f + p_nu,f (nu_f - nu0_f)``; wall faces carry the wall
+        cell's pressure (zero normal gradient), implicit in T and nu.
+        """
+        g, m, n = self.geometry, self.material, self.geometry.n
+        rho, nu, temp = m.density, q0[NU], q0[TEMP]
+        pf = closures.pressure_factor(nu, m.restitution, m.nu_c)
+        dpf = _pressure_factor_derivative(nu, m)
+        p_nu_f = g.face_average(rho * temp * dpf) * interior
+        conv[row, TEMP] += g.face_average(rho * pf) * interior
+        conv[row, NU] += p_nu_f
+        src[row] += g.divergence(p_nu_f * g.face_average(nu))
+        for cell, normal in ((0, -1.0), (n - 1, 1.0)):
+            src_m[row, TEMP, cell] -= normal * rho * pf[cell] / g.dy
+            self._local_coupling(src_m, src, row, NU,
+                                 -normal * rho * temp[cell] * dpf[cell] / g.dy, q0, cell)
+
     def _local_coupling(self, src_m, src, row, col, slope, q0, cell=slice(None)):
         """Make a cell source ``slope * q_col`` implicit (deferred correction)."""
         src_m[row, col, cell] += slope
@@ -480,6 +509,12 @@ class Engine:
         conv[row, col] -= slope_f
         src_m[row, col] -= div_slope
         src[row] -= g.divergence(slope_f * g.face_average(q0[col])) - q0[col] * div_slope
+
+    def cell_pressure_gradient(self, q: np.ndarray) -> np.ndarray:
+        """G = dp/dy at cells as the engine defines it (face means, wall cell values)."""
+        g, m = self.geometry, self.material
+        p = closures.pressure(q[NU], q[TEMP], m)
+        return g.cell_gradient(g.face_average(p))
 
     def face_shear_stress(self, q: np.ndarray) -> np.ndarray:
         """tau = -sigma_xy at every face (n+1) as the discrete x-momentum flux."""

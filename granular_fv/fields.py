@@ -7,4 +7,8 @@ A_ROWS = slice(IDX["Axx"], IDX["Ayz"] + 1)
 VELOCITY_ROWS = (VX, VY)
 #: Physical velocity component of each velocity row (x = 0, y = 1).
 VELOCITY_AXIS = {VX: 0, VY: 1}
-NF = len(FIELDS)
+#: The engine also carries G = dp/dy at cells [Pa/m], the auxiliary unknown of
+#: the pressure smoothing (stored in snapshots as ``dpdy`` for exact restarts).
+ENGINE_FIELDS: tuple[str, ...] = FIELDS + ("dpdy",)
+DPDY = len(FIELDS)
+NF = len(ENGINE_FIELDS)

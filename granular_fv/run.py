@@ -88,7 +88,7 @@ def _run_homogeneous(case: Case, path: Path, restart: bool, quiet: bool) -> RunR
     attrs = {"solution": case.run.method}
     fields_of = lambda t, a5: {  # noqa: E731
         "nu": np.full(np.shape(t), case.flow.nu), "vx": np.zeros(np.shape(t)),
-        "vy": np.zeros(np.shape(t)), "T": t,
+        "vy": np.zeros(np.shape(t)), "T": t, "dpdy": np.zeros(np.shape(t)),
         **{name: a5[..., k] for k, name in enumerate(("Axx", "Ayy", "Axy", "Axz", "Ayz"))},
         **prob.diagnostics(t, a5),
     }

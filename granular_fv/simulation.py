@@ -10,8 +10,9 @@ half the step.  Easy steps (few sweeps) let the step grow (``GROWTH``) up to
 scaled rate of change below ``steady_tol`` per unit 1/shear-rate), at the
 wall-time limit or the step limit.
 
-Snapshots are written at multiples of ``output.every`` (the step is shortened
-to land on them), at the start and at the end.  Each snapshot stores the step
+Snapshots are written after the first step that reaches each multiple of
+``output.every`` (with ``output.exact_times`` the step is shortened to land on
+it), at the start and at the end.  Each snapshot stores the step
 size the run would take next, so a restart from the file continues exactly as
 the uninterrupted run.
 """
@@ -28,10 +29,11 @@ import numpy as np
 
 from granular_fv.boundaries import WallCondition
 from granular_fv.case import Case
+from granular_fv.closures import pressure
 from granular_fv.diagnostics import derived_fields
 from granular_fv.engine import Engine, SweepSettings
 from granular_fv.errors import DivergenceError
-from granular_fv.fields import A_ROWS, FIELDS, NU, TEMP, VX, VY
+from granular_fv.fields import A_ROWS, DPDY, ENGINE_FIELDS, FIELDS, NU, TEMP, VX, VY
 from granular_fv.progress import Progress
 from granular_fv.run import RunResult, check_state
 from granular_fv.snapshots import SnapshotWriter, read_last
@@ -56,6 +58,7 @@ class Schedule:
     max_wall_time: float  # [s]
     max_steps: int
     progress_interval: float  # [s] of wall time; 0 for quiet runs
+    exact_times: bool = False  # shorten steps to land on output times
 
 
 class Simulation:
@@ -82,7 +85,7 @@ class Simulation:
         e = self.engine
         q = e.state if q is None else q
         op = e.assemble(q, self.time)
-        out = {name: q[k] for k, name in enumerate(FIELDS)}
+        out = {name: q[k] for k, name in enumerate(ENGINE_FIELDS)}
         out.update(derived_fields(q[NU], q[TEMP], q[A_ROWS].T, op["grad"], e.material,
                                   self.shear_rate))
         return out
@@ -122,7 +125,7 @@ class Simulation:
                 status = "wall_time"
                 break
             t_out = self._next_output()
-            dt_try = min(self.dt, t_out - self.time)
+            dt_try = min(self.dt, (t_out if s.exact_times else s.t_end) - self.time)
             old = e.state
             converged, sweeps, residual, _ = e.step(dt_try, self.time + dt_try, self.scales)
             new = e.state
@@ -179,7 +182,7 @@ class Simulation:
                          np.unravel_index(np.argmax(np.abs(bad - self.engine.state)
                                                     / self.scales[:, None]), bad.shape))
             y = self.engine.geometry.y[cell]
-            err = DivergenceError(self.time + dt, self.step + 1, FIELDS[row],
+            err = DivergenceError(self.time + dt, self.step + 1, ENGINE_FIELDS[row],
                                   f"cell {cell} (y = {y:.6g} m)",
                                   "the nonlinear sweeps did not converge even with dt = "
                                   f"{dt:.3g} s")
@@ -210,22 +213,24 @@ def initial_state(case: Case, engine: Engine) -> np.ndarray:
     y, h = engine.geometry.y, case.grid.height
     eps = case.flow.initial_perturbation
     wave = np.cos(np.pi * y / h)
-    q = np.zeros((len(FIELDS), len(y)))
+    q = np.zeros((len(ENGINE_FIELDS), len(y)))
     q[NU] = case.flow.nu * (1 + eps * wave)
     q[VX] = case.flow.wall_speed * (y / h - 0.5)
     q[VY] = 0.0
     t_scale = (case.material.diameter * case.shear_rate()) ** 2
     q[TEMP] = case.temperature.initial_tstar * t_scale * (1 - eps * wave)
     q[A_ROWS] = case.initial_orientation()[:, None]
+    q[DPDY] = engine.cell_pressure_gradient(q)
     return q
 
 
 def field_scales(case: Case) -> np.ndarray:
     """Typical magnitudes for the sweep and steady tolerances."""
-    s = np.ones(len(FIELDS))
+    s = np.ones(len(ENGINE_FIELDS))
     s[NU] = case.flow.nu
     s[VX] = s[VY] = case.flow.wall_speed
     s[TEMP] = case.temperature.initial_tstar * (case.material.diameter * case.shear_rate()) ** 2
+    s[DPDY] = pressure(case.flow.nu, s[TEMP], case.material_model()) / case.grid.height
     return s
 
 
@@ -235,7 +240,7 @@ def simulation_from_case(case: Case, writer: SnapshotWriter | None = None,
     r = case.run
     schedule = Schedule(r.t_end, r.dt, r.dt_max, case.output.every, r.steady_tol,
                         1.0 / case.shear_rate(), r.max_wall_time, r.max_steps,
-                        0.0 if quiet else case.output.progress)
+                        0.0 if quiet else case.output.progress, case.output.exact_times)
     sim = Simulation(engine, schedule, field_scales(case), case.shear_rate(), writer)
     engine.set_state(initial_state(case, engine))
     return sim
@@ -248,7 +253,7 @@ def run_engine_case(case: Case, path: Path, restart: bool = False,
     grid = {"y": sim.engine.geometry.y}
     if restart:
         last = read_last(path)
-        sim.engine.set_state(np.array([last["fields"][name] for name in FIELDS]))
+        sim.engine.set_state(np.array([last["fields"][name] for name in ENGINE_FIELDS]))
         sim.time, sim.step, sim.dt = last["time"], last["step"], last["dt_next"]
         writer = SnapshotWriter(path, None, grid, append=True)
     else:

@@ -55,6 +55,7 @@ DERIVED_FIELDS = (
     FieldSpec("p", "Pa", "particle pressure"),
     FieldSpec("tau", "Pa", "shear stress -sigma_xy"),
     FieldSpec("sigma_yy", "Pa", "normal stress sigma_yy (compressive positive)"),
+    FieldSpec("dpdy", "Pa/m", "pressure gradient dp/dy at cells (engine unknown G)"),
     FieldSpec("production", "W/m^3", "stress working -sigma:D"),
     FieldSpec("dissipation", "W/m^3", "collisional dissipation Gamma"),
     FieldSpec("Tstar", "1", "T/(d gamma_dot)^2 with the imposed or nominal shear rate"),
