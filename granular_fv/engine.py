@@ -209,12 +209,28 @@ class Engine:
             qf[row] = g.face_average(q[row], b, t)
         return qf
 
-    def velocity_gradient(self, qf: np.ndarray) -> np.ndarray:
-        """L (n, 3, 3) at cells from face velocities: only dv_x/dy and dv_y/dy."""
+    def velocity_gradient(self, q: np.ndarray, qf: np.ndarray) -> np.ndarray:
+        """L (n, 3, 3) at cells: only dv_x/dy and dv_y/dy.
+
+        Gauss gradients from face values inside; in the wall cells the
+        second-order one-sided ``(-4 v_w + 3 v_P + v_N)/(3 dy)`` through the
+        wall value (``(v_N - v_P)/(2 dy)`` at a free-slip wall, zero gradient).
+        """
         g = self.geometry
         grad = np.zeros((g.n, 3, 3))
+        if g.n < 2:
+            for row in VELOCITY_ROWS:
+                grad[:, VELOCITY_AXIS[row], GRADIENT_AXIS] = g.cell_gradient(qf[row])
+            return grad
         for row in VELOCITY_ROWS:
-            grad[:, VELOCITY_AXIS[row], GRADIENT_AXIS] = g.cell_gradient(qf[row])
+            d = g.cell_gradient(qf[row])
+            for side, (cell, nb, face, sign) in enumerate(((0, 1, 0, 1.0), (-1, -2, -1, -1.0))):
+                if row == VX and self.walls[side].velocity == "free_slip":
+                    d[cell] = sign * (q[row, nb] - q[row, cell]) / (2.0 * g.dy)
+                else:
+                    d[cell] = sign * (-4.0 * qf[row, face] + 3.0 * q[row, cell]
+                                      + q[row, nb]) / (3.0 * g.dy)
+            grad[:, VELOCITY_AXIS[row], GRADIENT_AXIS] = d
         return grad
 
     def viscous_coefficients(self, nu, temperature, a5) -> np.ndarray:
@@ -273,7 +289,7 @@ class Engine:
         qf = self.face_state(q0, slip=wall.slip_face_velocity)
         nu_f, vy_f, temp_f = qf[NU], qf[VY], qf[TEMP]
         k_face = self.viscous_coefficients(nu_f, temp_f, qf[A_ROWS])
-        grad = self.velocity_gradient(qf)
+        grad = self.velocity_gradient(q0, qf)
         psi = self.orientation.relaxation(nu, m.aspect_ratio)
 
         trans = np.ones((NF, n))
@@ -456,6 +472,8 @@ class Engine:
             src_m[row, TEMP, cell] -= normal * rho * pf[cell] / g.dy
             self._local_coupling(src_m, src, row, NU,
                                  -normal * rho * temp[cell] * dpf[cell] / g.dy, q0, cell)
+            # linear extrapolation p_w = p_P + n (dy/2) G_P: second order at the wall
+            src_m[row, DPDY, cell] -= 0.5
 
     def _local_coupling(self, src_m, src, row, col, slope, q0, cell=slice(None)):
         """Make a cell source ``slope * q_col`` implicit (deferred correction)."""
@@ -514,7 +532,10 @@ class Engine:
         """G = dp/dy at cells as the engine defines it (face means, wall cell values)."""
         g, m = self.geometry, self.material
         p = closures.pressure(q[NU], q[TEMP], m)
-        return g.cell_gradient(g.face_average(p))
+        grad = g.cell_gradient(g.face_average(p))
+        if g.n > 1:  # wall cells: p_w extrapolated with G itself gives one-sided differences
+            grad[0], grad[-1] = (p[1] - p[0]) / g.dy, (p[-1] - p[-2]) / g.dy
+        return grad
 
     def face_shear_stress(self, q: np.ndarray) -> np.ndarray:
         """tau = -sigma_xy at every face (n+1) as the discrete x-momentum flux."""

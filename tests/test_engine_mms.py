@@ -1,0 +1,40 @@
+"""Manufactured solution of the full coupled 1D system: observed orders of accuracy.
+
+All nine fields are smooth and non-trivial, every term is active (convection,
+viscous and cross-viscous stress with alpha = 0.8, pressure, conduction,
+production, dissipation, Eq. 10 with the fitted phi and psi), walls are
+no-slip with fixed temperature.  Second order in space (L1 norm for all nine
+fields, max norm for nu, v and T; the orientation's max-norm error is first
+order in the wall cells, where velocity gradients are one-sided), first order
+in time (backward Euler).  scripts/convergence.py draws the same data for
+docs/numerics.md.
+"""
+
+import numpy as np
+
+from granular_fv.fields import FIELDS
+from granular_fv.manufactured import ManufacturedState, steady_errors, transient_state
+
+PRIMARY = [FIELDS.index(n) for n in ("nu", "vx", "vy", "T")]
+
+
+def test_space_order_is_two():
+    errs = {n: steady_errors(n) for n in (40, 80, 160)}
+    l1 = np.array([errs[n].mean(axis=1) for n in (40, 80, 160)])
+    linf = np.array([errs[n].max(axis=1) for n in (40, 80, 160)])
+    order_l1 = np.log2(l1[:-1] / l1[1:])
+    order_linf = np.log2(linf[:-1] / linf[1:])
+    assert np.all(order_l1 > 1.75), order_l1
+    assert np.all(order_linf[:, PRIMARY] > 1.75), order_linf
+    assert np.all(l1[-1] < 3e-4)  # and the errors are small, not merely shrinking
+
+
+def test_time_order_is_one():
+    state = ManufacturedState(amplitude=0.3, omega=50.0)
+    t_end, n = 0.04, 40
+    ref = transient_state(n, 0.04 / 256, t_end, state)
+    dts = (0.01, 0.005, 0.0025)
+    errs = np.array([np.max(np.abs(transient_state(n, dt, t_end, state) - ref), axis=1)
+                     for dt in dts])
+    order = np.log2(errs[:-1] / errs[1:])
+    assert np.all(order[:, PRIMARY] > 0.85) and np.all(order[:, PRIMARY] < 1.3), order
