@@ -81,7 +81,7 @@ class SnapshotWriter:
         self.path = Path(path)
         self.specs = tuple(fields)
         if append:
-            self.file = h5py.File(self.path, "r+", libver="latest")
+            self.file = _open_for_append(self.path)
         else:
             self.file = h5py.File(self.path, "w", libver="latest")
             self._create(case_json, grid)
@@ -139,6 +139,35 @@ class SnapshotWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _open_for_append(path: Path) -> h5py.File:
+    """Open a snapshot file to append to it.
+
+    A file whose writer was killed still carries the SWMR-writer flag and
+    cannot be opened for writing; its completed snapshots are then copied
+    into a fresh file that atomically takes its place (nothing is lost).
+    """
+    try:
+        return h5py.File(path, "r+", libver="latest")
+    except OSError:
+        pass
+    tmp = path.with_name(path.name + ".restart-tmp")
+    with _open(path) as old, h5py.File(tmp, "w", libver="latest") as new:
+        n = old["time"].shape[0]
+        new.attrs.update(dict(old.attrs))
+        if "grid" in old:
+            old.copy("grid", new)
+        for name in ("time", "step", "dt_next"):
+            ds = new.create_dataset(name, data=old[name][:n], maxshape=(None,), chunks=(256,))
+            ds.attrs.update(dict(old[name].attrs))
+        fg = new.create_group("fields")
+        for name, src in old["fields"].items():
+            ds = fg.create_dataset(name, data=src[:n], maxshape=(None,) + src.shape[1:],
+                                   chunks=src.chunks)
+            ds.attrs.update(dict(src.attrs))
+    tmp.replace(path)
+    return h5py.File(path, "r+", libver="latest")
 
 
 def _open(path) -> h5py.File:

@@ -1,0 +1,152 @@
+"""The 1D shear cell: homogeneous limit, mass conservation, Johnson-Jackson walls,
+restarts, crashes and divergence."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from granular_fv import load_case, open_snapshots, run
+from granular_fv.fields import FIELDS
+from granular_fv.orientation import check_orientation
+from granular_fv.run import homogeneous_problem
+from granular_fv.simulation import simulation_from_case
+from granular_fv.tensors import unpack_orientation
+from helpers import CASES, cli
+
+SMALL = {"grid.ny": 40, "output.progress": 0.0}
+
+
+def homogeneous_reference(case):
+    """The direct steady homogeneous solve at the cell's nominal shear rate U/H."""
+    hom = case.replace({"case.kind": "homogeneous_shear", "flow.shear_rate": case.shear_rate()})
+    prob = homogeneous_problem(hom)
+    temp, a5 = prob.steady_state()
+    return prob.diagnostics(temp, a5)
+
+
+def assert_admissible(ds):
+    """tr A = 1 (by construction) and A positive semi-definite in every cell and snapshot."""
+    a5 = np.stack([ds[n].values for n in ("Axx", "Ayy", "Axy", "Axz", "Ayz")], axis=-1)
+    a = unpack_orientation(a5.reshape(-1, 5))
+    assert np.allclose(np.trace(a, axis1=1, axis2=2), 1.0, atol=1e-14)
+    assert np.min(np.linalg.eigvalsh(a)) > -1e-12
+    assert check_orientation(a, tol=1e-12) is None
+
+
+@pytest.mark.parametrize("r_g, nu", [(0.6, 0.5), (-0.6, 0.4), (0.0, 0.5)])
+def test_adiabatic_no_slip_cell_is_homogeneous(tmp_path, r_g, nu):
+    case = load_case(CASES / "shear_cell_adiabatic.toml",
+                     {**SMALL, "material.aspect_ratio": r_g, "flow.nu": nu})
+    result = run(case, tmp_path / "cell.h5")
+    assert result.status == "steady"
+    ds = open_snapshots(tmp_path / "cell.h5")
+    final = ds.isel(time=-1)
+    ref = homogeneous_reference(case)
+    for name in ("Tstar", "S", "theta", "tau", "p"):
+        got = final[name].values
+        assert np.max(np.abs(got / ref[name] - 1)) < 1e-6, (name, got, ref[name])
+    assert np.max(np.abs(final["vy"].values)) < 1e-9
+    assert_admissible(ds)
+    assert ds.sizes["time"] > 3 and float(ds["T"][0].std()) > 0  # started non-uniform
+
+
+def test_johnson_jackson_cell(tmp_path):
+    case = load_case(CASES / "shear_cell.toml", SMALL)
+    out = tmp_path / "jj.h5"
+    result = run(case, out)
+    assert result.status == "steady"
+    ds = open_snapshots(out)
+    assert_admissible(ds)
+    # exact mass conservation over the whole run
+    mass = ds["nu"].sum("y").values
+    assert np.max(np.abs(mass / mass[0] - 1)) < 1e-12
+    final = ds.isel(time=-1)
+    u_half = 0.5 * case.flow.wall_speed
+    v_wall = float(final["vx"][-1])
+    assert 0.02 < 1 - v_wall / u_half < 0.5  # the grains slip at the walls
+    temp, nu = final["T"].values, final["nu"].values
+    mid = len(temp) // 2
+    assert temp[0] < 0.9 * temp[mid] and temp[-1] < 0.9 * temp[mid]  # thermal boundary layers
+    assert nu[0] > nu[mid] + 0.01 and nu[-1] > nu[mid] + 0.01  # denser at the walls
+    assert np.allclose(temp, temp[::-1], rtol=1e-6)  # symmetric cell
+    # the shear stress (x-momentum flux) is uniform across the gap
+    sim = simulation_from_case(case)
+    sim.engine.set_state(np.array([final[n].values for n in FIELDS + ("dpdy",)]))
+    tau = sim.engine.face_shear_stress(sim.engine.state)
+    assert np.max(np.abs(tau / tau.mean() - 1)) < 1e-7
+    # v_y balances the O(dy^2) pressure-smoothing mass flux only: small against U
+    assert np.max(np.abs(final["vy"].values)) < 1e-3 * u_half
+
+
+def test_restart_matches_uninterrupted_run(tmp_path):
+    over = {**SMALL, "run.t_end": 0.5, "run.steady_tol": 0.0, "flow.initial_perturbation": 0.2}
+    full = run(load_case(CASES / "shear_cell.toml", over), tmp_path / "full.h5")
+    half = run(load_case(CASES / "shear_cell.toml", {**over, "run.max_steps": full.steps // 2}),
+               tmp_path / "part.h5")
+    assert half.status == "max_steps" and half.time < 0.5
+    resumed = run(load_case(CASES / "shear_cell.toml", over), tmp_path / "part.h5",
+                  restart=True)
+    assert resumed.steps == full.steps and resumed.time == full.time
+    a, b = open_snapshots(tmp_path / "full.h5"), open_snapshots(tmp_path / "part.h5")
+    for name in FIELDS:
+        x, y = a[name].values[-1], b[name].values[-1]
+        assert np.max(np.abs(x - y)) <= 1e-10 * max(1.0, np.max(np.abs(x))), name
+
+
+def test_killed_run_leaves_readable_file_and_restarts(tmp_path):
+    out = tmp_path / "killed.h5"
+    args = [sys.executable, "-m", "granular_fv", "run", CASES / "shear_cell.toml", "-o", out,
+            "--set", "grid.ny=40", "--set", "output.every=0.001", "--set", "run.steady_tol=0",
+            "--set", "run.t_end=5.0", "--set", "run.dt_max=0.002"]
+    proc = subprocess.Popen([str(a) for a in args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            time.sleep(0.5)
+            if out.exists():
+                try:
+                    with h5py.File(out, "r", libver="latest", swmr=True) as f:
+                        if f["time"].shape[0] >= 5:
+                            break
+                except OSError:
+                    pass
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait()
+    ds = open_snapshots(out)  # readable after SIGKILL
+    n = ds.sizes["time"]
+    assert n >= 5 and np.all(np.diff(ds.time.values) > 0)
+    assert np.all(np.isfinite(ds["T"].values))
+    res = cli("run", CASES / "shear_cell.toml", "--restart", out, "--set", "grid.ny=40",
+              "--set", "output.every=0.001", "--set", "run.steady_tol=0", "--set",
+              f"run.t_end={float(ds.time[-1]) + 0.01}", "--set", "run.dt_max=0.002")
+    assert res.returncode == 0, res.stderr
+    ds2 = open_snapshots(out)
+    assert ds2.sizes["time"] > n and np.allclose(ds2.time.values[:n], ds.time.values)
+
+
+def test_divergence_exit_code_and_last_good_state(tmp_path):
+    out = tmp_path / "bad.h5"
+    res = cli("run", CASES / "shear_cell.toml", "-o", out, "--set", "grid.ny=20",
+              "--set", "run.dt=1.0", "--set", "solver.max_sweeps=1", "--set",
+              "solver.sweep_tol=1e-14", "--set", "flow.initial_perturbation=0.3")
+    assert res.returncode == 3, res.stderr
+    msg = res.stderr
+    assert "diverged at t =" in msg and "step 1" in msg and "cell" in msg and "y =" in msg
+    assert any(f"field {n}" in msg for n in FIELDS + ("dpdy",))
+    ds = open_snapshots(out)  # the last good state (here the initial one) is on disk
+    assert ds.sizes["time"] >= 1 and float(ds.time[-1]) == 0.0
+
+
+def test_initial_state_outside_range_is_reported(tmp_path):
+    res = cli("run", CASES / "shear_cell.toml", "-o", tmp_path / "x.h5", "--set", "grid.ny=20",
+              "--set", "flow.nu=0.62", "--set", "flow.initial_perturbation=0.2")
+    assert res.returncode in (2, 3)
+    assert "nu" in res.stderr
