@@ -22,9 +22,8 @@ from scipy.optimize import root
 from granular_fv import closures
 from granular_fv.diagnostics import derived_fields
 from granular_fv.material import Material
-from granular_fv.orientation import OrientationParameters, check_orientation
-from granular_fv.orientation import orientation_rate
-from granular_fv.stress import stress, stress_working
+from granular_fv.orientation import OrientationParameters, check_orientation, orientation_rate
+from granular_fv.stress import simple_shear_stress, stress, stress_working
 from granular_fv.tensors import (
     kinematics,
     pack_orientation,
@@ -139,32 +138,113 @@ class HomogeneousShear:
             raise RuntimeError(f"homogeneous integration failed: {sol.message}")
         return self.unpack(sol.y.T)
 
-    def steady_state(self, guess=None, tol: float = 1e-13):
-        """Direct steady solve of dT/dt = 0, dA/dt = 0.  Returns (T, A5).
+    #: Bound on ln(T/(d gamma_dot)^2) inside the steady solve, so that exp() of a
+    #: wild Newton trial stays finite (e^+-100 is far outside any physical state).
+    _LOG_TSTAR_BOUND = 100.0
+    #: A root with max |residual| below this (scaled rates, O(1) state) is
+    #: accepted even when MINPACK reports slow progress at round-off level.
+    _RESIDUAL_ACCEPT = 1e-13
 
-        Newton-type (MINPACK hybrd) on the scaled system from the isotropic
-        state at the sphere temperature T* = 2J/(15(1-e^2)); if that does not
-        give a valid A (PSD, tr A = 1) and T > 0, a short transient supplies a
-        better start.
+    def _log_state(self, x) -> np.ndarray:
+        """Scaled state with T* replaced by ln T* (balance mode; else unchanged)."""
+        x = np.array(x, dtype=float)
+        if self.evolves_temperature:
+            x[..., 0] = np.log(x[..., 0])
+        return x
+
+    def _from_log_state(self, y) -> np.ndarray:
+        """Inverse of :meth:`_log_state`; ln T* is clipped to +-_LOG_TSTAR_BOUND."""
+        x = np.array(y, dtype=float)
+        if self.evolves_temperature:
+            x[..., 0] = np.exp(np.clip(x[..., 0], -self._LOG_TSTAR_BOUND,
+                                       self._LOG_TSTAR_BOUND))
+        return x
+
+    def _log_rhs_function(self):
+        """d/ds of ``[ln T*, A5]`` (balance) or ``A5`` (prescribed), s = gamma_dot t.
+
+        The same equations as :meth:`scaled_rhs`, written in the scaled
+        variables with the nu-dependent closure factors evaluated once:
+
+        * Eq. 10 with unit shear rate and ``T^(1/2)/(d gamma_dot) = T*^(1/2)``;
+        * energy: ``d ln T*/ds = [f_eta T*^(1/2) (1 - 3 alpha (A'_xx + A'_yy))
+          - f_Gamma T*^(3/2)] / ((3/2) nu T*)`` with f_eta = eta/(rho_p d T^(1/2))
+          and f_Gamma = Gamma d/(rho_p T^(3/2)); the stress working -sigma:D
+          in simple shear is tau gamma_dot with tau from Eq. 11.
+
+        Working in ln T* keeps T > 0 for every trial of the root finder or of
+        the implicit integrator (SPEC 3.2: keep T > 0 whatever the sign).
+        """
+        m = self.material
+        unit_shear = simple_shear_gradient(1.0)
+        phi, psi, nu = self.phi, self.psi, self.nu
+        f_eta = float(closures.shear_viscosity_factor(nu, m.restitution, m.nu_c))
+        f_gamma = float(closures.dissipation_factor(nu, m.restitution, m.nu_c))
+        bound = self._LOG_TSTAR_BOUND
+
+        if not self.evolves_temperature:
+            tstar = float(self.tstar)
+
+            def rhs(_s, y):
+                a = unpack_orientation(y)
+                return pack_orientation(orientation_rate(a, unit_shear, tstar, 1.0, phi, psi))
+
+            return rhs
+
+        def rhs(_s, y):
+            tstar = np.exp(min(max(y[0], -bound), bound))
+            a = unpack_orientation(y[1:])
+            da = pack_orientation(orientation_rate(a, unit_shear, tstar, 1.0, phi, psi))
+            tau = simple_shear_stress(f_eta * np.sqrt(tstar), 1.0, a, m.alpha)
+            dlog = (tau - f_gamma * tstar**1.5) / (1.5 * nu * tstar)
+            return np.concatenate([[dlog], da])
+
+        return rhs
+
+    def steady_state(self, guess=None, tol: float = 1e-13):
+        """Direct steady solve of dT/dt = 0, dA/dt = 0.  Returns (T [m^2/s^2], A5).
+
+        Newton-type (MINPACK hybrd) on the scaled system in the unknowns
+        ``[ln(T/(d gamma_dot)^2), A5]`` (balance mode; A5 only in prescribed
+        mode), so that no trial has T <= 0.  ``guess`` is a scaled state as
+        returned by :meth:`state` (default: isotropic A at the sphere
+        temperature T* = 2J/(15(1-e^2))).  If the root is not a valid state
+        (A PSD with tr A = 1, T > 0), a short transient (200 strain units,
+        Radau, also in ln T*) supplies a better start.  Raises
+        :class:`SteadyStateError` when both attempts fail.
         """
         if guess is None:
             guess = self.state(self.sphere_tstar() * self.temperature_scale, ISOTROPIC)
+        if self.evolves_temperature and not np.asarray(guess, dtype=float)[0] > 0:
+            raise ValueError(f"steady-state guess needs T > 0, got T* = {guess[0]}")
+        y = self._log_state(guess)
+        rhs = self._log_rhs_function()
+        message = "not attempted"
         for attempt in range(2):
-            sol = root(lambda x: self.scaled_rhs(0.0, x), guess, method="hybr", tol=tol)
-            temperature, a5 = self.unpack(sol.x)
-            ok = sol.success and temperature > 0 and check_orientation(
-                unpack_orientation(a5), tol=1e-9
-            ) is None
+            try:
+                sol = root(lambda v: rhs(0.0, v), y, method="hybr", tol=tol)
+                message = sol.message
+                converged = sol.success or np.max(np.abs(sol.fun)) < self._RESIDUAL_ACCEPT
+                in_range = (not self.evolves_temperature
+                            or abs(sol.x[0]) < self._LOG_TSTAR_BOUND)
+                temperature, a5 = self.unpack(self._from_log_state(sol.x))
+                ok = converged and in_range and temperature > 0 and check_orientation(
+                    unpack_orientation(a5), tol=1e-9
+                ) is None
+            except FloatingPointError as exc:  # a wild trial overflowed; try the transient
+                ok, message = False, f"floating-point error in the root search: {exc}"
             if ok:
                 return float(temperature), a5
             if attempt == 0:
-                horizon = 200.0 / self.shear_rate
-                t, a = self.integrate(self.unpack(guess)[0], self.unpack(guess)[1],
-                                      [0.0, horizon], rtol=1e-6, atol=1e-9)
-                guess = self.state(t[-1], a[-1])
+                sol_t = solve_ivp(rhs, (0.0, 200.0), y, method="Radau",
+                                  rtol=1e-6, atol=1e-9)
+                if not sol_t.success:
+                    message = f"transient start failed: {sol_t.message}"
+                    break
+                y = sol_t.y[:, -1]
         raise SteadyStateError(
             f"no steady homogeneous state found at nu={self.nu}, shear_rate={self.shear_rate}:"
-            f" {sol.message}"
+            f" {message}"
         )
 
     def sphere_tstar(self) -> float:

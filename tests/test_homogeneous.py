@@ -95,3 +95,33 @@ def test_steady_state_satisfies_energy_balance_and_eq11():
                                         rel=1e-12)
     # production = tau gamma_dot in simple shear
     assert diag["production"] == pytest.approx(diag["tau"] * 100.0, rel=1e-12)
+
+
+SWEEP_NU = np.round(np.arange(0.2, 0.6 + 1e-9, 0.05), 2)
+SWEEP_RG = np.round(np.arange(-0.8, 0.8 + 1e-9, 0.1), 1)
+
+
+@pytest.mark.parametrize("mode", ["balance", "prescribed"])
+def test_steady_solve_over_the_fit_range(mode):
+    """Every (nu, r_g) of the Fig. 2 fit range solves under strict seterr, with T > 0.
+
+    ln T is the unknown of the root search, so no trial has T < 0 (before,
+    balance mode at r_g = -0.8, nu = 0.35..0.55 and r_g = 0.8, nu = 0.5 raised
+    FloatingPointError in sqrt).  Prescribed mode uses T* = 1.
+    """
+    for nu in SWEEP_NU:
+        for r_g in SWEEP_RG:
+            mat = Material(2500.0, 1e-3, 0.95, float(r_g), alpha=1.0)
+            prob = HomogeneousShear(mat, OrientationParameters(), float(nu), 100.0, mode,
+                                    tstar=1.0 if mode == "prescribed" else None)
+            temp, a5 = prob.steady_state()
+            where = f"nu={nu}, r_g={r_g}, {mode}"
+            assert temp > 0, where
+            a = unpack_orientation(a5)
+            assert abs(np.trace(a) - 1.0) < 1e-14, where
+            assert check_orientation(a) is None, where
+            diag = prob.diagnostics(temp, a5)
+            if mode == "balance":
+                assert diag["production"] == pytest.approx(diag["dissipation"], rel=1e-10), where
+            else:
+                assert temp / prob.temperature_scale == pytest.approx(1.0, rel=1e-14), where
