@@ -1,0 +1,115 @@
+"""Wall time of the direct homogeneous steady solve per state point.
+
+Times :meth:`granular_fv.homogeneous.HomogeneousShear.steady_state` (MINPACK
+hybrd on ``[ln T*, A5]``, short transient only if the first root is invalid)
+over the Fig. 2 fit range: nu = 0.20, 0.22, ..., 0.60 (21 values) x
+r_g = -0.80, -0.75, ..., 0.80 (33 values), fit phi/psi, alpha = 1,
+nu_c = 0.67, shear rate 100 1/s, d = 1 mm, rho_p = 2500 kg/m^3, for
+e_n = 0.95 and 0.7, in both temperature modes (prescribed: T* = 1).
+
+Each point is solved ``REPEAT`` times; its time is the best of those (the
+machine is shared, so the minimum is the least noisy estimate) and the first
+(cold) call is reported separately.  Only the solve is timed: building the
+problem object and the diagnostics are outside the timer.  Target (issue 2):
+under 5 ms per point.  Writes bench/results/steady_solve.json.
+
+    python bench/bench_steady_solve.py
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy
+
+import granular_fv
+from granular_fv.homogeneous import HomogeneousShear
+from granular_fv.material import Material
+from granular_fv.orientation import OrientationParameters
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "bench" / "results" / "steady_solve.json"
+NU = np.round(np.linspace(0.2, 0.6, 21), 3)
+ASPECT = np.round(np.linspace(-0.8, 0.8, 33), 3)
+RESTITUTION = (0.95, 0.7)
+MODES = ("balance", "prescribed")
+REPEAT = 3
+TARGET_MS = 5.0
+
+
+def problem(nu: float, aspect_ratio: float, restitution: float, mode: str) -> HomogeneousShear:
+    mat = Material(density=2500.0, diameter=1e-3, restitution=restitution,
+                   aspect_ratio=aspect_ratio, alpha=1.0, nu_c=0.67)
+    return HomogeneousShear(mat, OrientationParameters(), nu, 100.0, mode,
+                            tstar=1.0 if mode == "prescribed" else None)
+
+
+def time_point(prob: HomogeneousShear) -> tuple[float, float]:
+    """(cold, best) wall time of one steady solve [ms]."""
+    times = []
+    for _ in range(REPEAT):
+        start = time.perf_counter()
+        prob.steady_state()
+        times.append(time.perf_counter() - start)
+    return 1e3 * times[0], 1e3 * min(times)
+
+
+def summary(ms: np.ndarray) -> dict:
+    return {"mean_ms": float(np.mean(ms)), "median_ms": float(np.median(ms)),
+            "p95_ms": float(np.percentile(ms, 95)), "max_ms": float(np.max(ms))}
+
+
+def main() -> None:
+    np.seterr(all="raise", under="ignore")  # as in the tests: no silent NaN
+    load = os.getloadavg()
+    problem(0.4, 0.4, 0.95, "balance").steady_state()  # import/JIT-free warm-up
+    groups = {}
+    for e in RESTITUTION:
+        for mode in MODES:
+            cold, best, slowest = [], [], None
+            for nu in NU:
+                for r_g in ASPECT:
+                    c, b = time_point(problem(float(nu), float(r_g), e, mode))
+                    cold.append(c)
+                    best.append(b)
+                    if slowest is None or b > slowest["ms"]:
+                        slowest = {"nu": float(nu), "r_g": float(r_g), "ms": b}
+            key = f"e_n={e:g}, {mode}"
+            groups[key] = {"points": len(best), "best_of_repeat": summary(np.array(best)),
+                           "first_call": summary(np.array(cold)), "slowest_point": slowest}
+            s = groups[key]["best_of_repeat"]
+            print(f"{key:28s} {len(best)} points: mean {s['mean_ms']:.2f} ms, median "
+                  f"{s['median_ms']:.2f} ms, p95 {s['p95_ms']:.2f} ms, max {s['max_ms']:.2f} ms"
+                  f" (first call mean {groups[key]['first_call']['mean_ms']:.2f} ms)")
+    worst_mean = max(g["best_of_repeat"]["mean_ms"] for g in groups.values())
+    result = {
+        "command": "python bench/bench_steady_solve.py",
+        "what": "HomogeneousShear.steady_state wall time per state point",
+        "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+        "machine": {"platform": platform.platform(), "processor": platform.machine(),
+                    "cpu_count": os.cpu_count(), "python": platform.python_version(),
+                    "numpy": np.__version__, "scipy": scipy.__version__,
+                    "granular_fv": granular_fv.__version__},
+        "load_average_at_start": list(load),
+        "grid": {"nu": NU.tolist(), "aspect_ratio": ASPECT.tolist(),
+                 "restitution": list(RESTITUTION), "modes": list(MODES),
+                 "prescribed_tstar": 1.0, "shear_rate": 100.0, "diameter": 1e-3,
+                 "density": 2500.0, "alpha": 1.0, "nu_c": 0.67, "phi": "fit", "psi": "fit"},
+        "repeat": REPEAT,
+        "target_ms": TARGET_MS,
+        "meets_target": worst_mean < TARGET_MS,
+        "groups": groups,
+    }
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"worst group mean {worst_mean:.2f} ms (target < {TARGET_MS} ms); wrote {OUT}")
+
+
+if __name__ == "__main__":
+    main()
