@@ -143,6 +143,9 @@ class Engine:
         self.sweep_settings = sweep
         self.source = source  # extra volumetric source (9, n) at time t, y (manufactured tests)
         self.phi = float(orientation.alignment(material.aspect_ratio))
+        # magnitudes for finite-difference steps: nu, v, T
+        self._scale_hint = np.ones(NF)
+        self._scale_hint[[VX, VY]] = max(abs(w.wall_velocity) for w in walls) or 1.0
         self.mesh = fipy.Grid1D(nx=ny, dx=self.geometry.dy)
         n, nf = ny, ny + 1
         self.q = fipy.CellVariable(mesh=self.mesh, elementshape=(NF,), value=0.0, hasOld=True)
@@ -283,9 +286,7 @@ class Engine:
         a5 = q0[A_ROWS]
 
         # wall closures need the wall-face slip velocity (Johnson-Jackson)
-        qf_guess = self.face_state(q0)
-        k_face_guess = self.viscous_coefficients(qf_guess[NU], qf_guess[TEMP], qf_guess[A_ROWS])
-        wall = wall_closures(self.walls, q0, k_face_guess[0, 0, [0, -1]], g.dy, m)
+        wall = self._wall_closures(q0)
         qf = self.face_state(q0, slip=wall.slip_face_velocity)
         nu_f, vy_f, temp_f = qf[NU], qf[VY], qf[TEMP]
         k_face = self.viscous_coefficients(nu_f, temp_f, qf[A_ROWS])
@@ -427,10 +428,19 @@ class Engine:
                 self._local_coupling(src_m, src, row, NU, -trans[row] / nu * rate_old, q0)
 
         # -- walls (Johnson-Jackson traction and energy flux, per unit volume) -------
-        src_m[VX, VX] += wall.momentum_implicit
-        src[VX] += wall.momentum_explicit
-        src_m[TEMP, TEMP] += wall.energy_implicit
-        src[TEMP] += wall.energy_explicit
+        # Newton in the wall cell's nu, v_x and T (central differences of the closures)
+        for row, total in ((VX, _wall_momentum), (TEMP, _wall_energy)):
+            base = total(wall, q0)
+            src[row] += base
+            for col in (NU, VX, TEMP):
+                for cell in (0, n - 1):
+                    h = 1e-6 * max(abs(q0[col, cell]), 1e-3 * self._scale_hint[col])
+                    plus, minus = q0.copy(), q0.copy()
+                    plus[col, cell] += h
+                    minus[col, cell] -= h
+                    slope = (total(self._wall_closures(plus), plus)[cell]
+                             - total(self._wall_closures(minus), minus)[cell]) / (2 * h)
+                    self._local_coupling(src_m, src, row, col, slope, q0, cell)
 
         if self.source is not None:
             src += self.source(t_new, g.y)
@@ -528,6 +538,13 @@ class Engine:
         src_m[row, col] -= div_slope
         src[row] -= g.divergence(slope_f * g.face_average(q0[col])) - q0[col] * div_slope
 
+    def _wall_closures(self, q):
+        """Johnson-Jackson closures for the state q (see granular_fv.boundaries)."""
+        qf = self.face_state(q)
+        k_face = self.viscous_coefficients(qf[NU], qf[TEMP], qf[A_ROWS])
+        return wall_closures(self.walls, q, k_face[0, 0, [0, -1]], self.geometry.dy,
+                             self.material)
+
     def cell_pressure_gradient(self, q: np.ndarray) -> np.ndarray:
         """G = dp/dy at cells as the engine defines it (face means, wall cell values)."""
         g, m = self.geometry, self.material
@@ -583,6 +600,16 @@ class Engine:
                                               CHANGE_FRACTION * change)):
                 return True, sweep, residual, update
         return False, self.sweep_settings.max_sweeps, residual, update
+
+
+def _wall_momentum(wall, q):
+    """Wall traction per unit volume in the wall cells (n,)."""
+    return wall.momentum_implicit * q[VX] + wall.momentum_explicit
+
+
+def _wall_energy(wall, q):
+    """Wall energy flux per unit volume in the wall cells (n,)."""
+    return wall.energy_implicit * q[TEMP] + wall.energy_explicit
 
 
 def _pressure_factor_derivative(nu, m: Material):
