@@ -91,8 +91,16 @@ class Simulation:
         return out
 
     def write(self) -> None:
-        if self.writer is not None:
-            self.writer.write(self.time, self.step, self.dt, self.fields())
+        if self.writer is None:
+            return
+        fields = self.fields()
+        negative = fields["production"] < 0
+        if np.any(negative):  # possible for alpha > 1/2 in extension-dominated flow
+            y = self.engine.geometry.y[negative]
+            log.warning("t = %.6g s: stress working -sigma:D < 0 in %d cells (y = %.4g .. "
+                        "%.4g m), min %.3g W/m^3", self.time, int(negative.sum()), y.min(),
+                        y.max(), float(fields["production"].min()))
+        self.writer.write(self.time, self.step, self.dt, fields)
 
     # -- loop ----------------------------------------------------------------
 
