@@ -13,6 +13,13 @@ Conventions: :mod:`granular_fv.tensors`.
 
 __version__ = "0.1.0"
 
+import os as _os  # noqa: E402
+
+# The engine works on many small (10, 10) blocks; threaded BLAS only contends for
+# cores there (measured in bench/bench_coupling.py).  Users may override.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    _os.environ.setdefault(_var, "1")
+
 from granular_fv.case import Case, CaseError, load_case  # noqa: E402
 from granular_fv.run import run  # noqa: E402
 from granular_fv.snapshots import open_snapshots  # noqa: E402
