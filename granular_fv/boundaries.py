@@ -8,7 +8,8 @@ conditions (Johnson & Jackson 1987) become implicit and explicit sources in
 the wall cells, computed here:
 
 * traction on the flow  ``= (pi sqrt(3) phi_w / (6 nu_c)) rho_p nu g0 T^(1/2) (U_w - v_w)``
-* energy flux into the flow ``= C |v_w - U_w|^2 - (sqrt(3) pi / (4 nu_c)) (1 - e_w^2) rho_p nu g0 T^(3/2)``
+* energy flux into the flow
+  ``= C |v_w - U_w|^2 - (sqrt(3) pi / (4 nu_c)) (1 - e_w^2) rho_p nu g0 T^(3/2)``
 
 with the wall-face velocity v_w eliminated through the half-cell viscous
 conductance K/(dy/2): ``C (v_w - U_w) = K (v_P - v_w)/(dy/2)``, so the traction

@@ -166,7 +166,8 @@ class RunSection:
 class OutputSection:
     """Snapshots."""
 
-    every: float = key(0.01, low=0.0, low_open=True, unit="s", doc="simulated time between snapshots")
+    every: float = key(0.01, low=0.0, low_open=True, unit="s",
+                       doc="simulated time between snapshots")
     progress: float = key(2.0, low=0.0, unit="s", doc="wall time between progress lines (0: off)")
     exact_times: bool = key(False, doc="engine cases: shorten steps to land on output times")
 
@@ -447,15 +448,20 @@ def apply_overrides(raw: dict, overrides: dict[str, Any], source: str) -> None:
         raw.setdefault(section, {})[k] = value
 
 
+def read_toml(path: Path, what: str = "case") -> dict:
+    """Parse a TOML file; a missing or malformed file is a CaseError naming it."""
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise CaseError(f"{path}: no such {what} file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise CaseError(f"{path}: not valid TOML: {err}") from None
+
+
 def load_case(path: str | Path, overrides: dict[str, Any] | list[str] | None = None) -> Case:
     """Read, override and validate a TOML case file."""
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise CaseError(f"{path}: no such case file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise CaseError(f"{path}: not valid TOML: {err}") from None
+    raw = read_toml(path)
     if isinstance(overrides, list):
         overrides = dict(parse_override(o) for o in overrides)
     apply_overrides(raw, overrides or {}, source=str(path))

@@ -282,7 +282,7 @@ class Engine:
         g, m = self.geometry, self.material
         n, nf = self._shape
         rho = m.density
-        nu, vy, temp = q0[NU], q0[VY], q0[TEMP]
+        nu, temp = q0[NU], q0[TEMP]
         a5 = q0[A_ROWS]
 
         # wall closures need the wall-face slip velocity (Johnson-Jackson)

@@ -33,7 +33,7 @@ from granular_fv.closures import pressure
 from granular_fv.diagnostics import derived_fields
 from granular_fv.engine import Engine, SweepSettings
 from granular_fv.errors import DivergenceError
-from granular_fv.fields import A_ROWS, DPDY, ENGINE_FIELDS, FIELDS, NU, TEMP, VX, VY
+from granular_fv.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX, VY
 from granular_fv.progress import Progress
 from granular_fv.run import RunResult, check_state
 from granular_fv.snapshots import SnapshotWriter, read_last

@@ -93,7 +93,7 @@ class SnapshotWriter:
         f = self.file
         f.attrs.update(format=FORMAT, format_version=FORMAT_VERSION,
                        granular_fv_version=_version(), case=case_json,
-                       created=_dt.datetime.now(_dt.timezone.utc).isoformat())
+                       created=_dt.datetime.now(_dt.UTC).isoformat())
         shape = ()
         g = f.create_group("grid")
         for axis in ("y", "x"):

@@ -35,7 +35,6 @@ import os
 import re
 import sys
 import time
-import tomllib
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,7 +43,7 @@ import h5py
 import numpy as np
 import pandas as pd
 
-from granular_fv.case import SECTIONS, Case, CaseError, case_from_json, load_case
+from granular_fv.case import SECTIONS, Case, CaseError, case_from_json, load_case, read_toml
 from granular_fv.errors import DivergenceError, InputError
 
 log = logging.getLogger(__name__)
@@ -307,12 +306,7 @@ def load_study(study, base_dir=None) -> Study:
         base_dir = Path(base_dir) if base_dir is not None else Path.cwd()
     else:
         path = Path(study)
-        try:
-            raw = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise CaseError(f"{path}: no such study file") from None
-        except tomllib.TOMLDecodeError as err:
-            raise CaseError(f"{path}: not valid TOML: {err}") from None
+        raw = read_toml(path, "study")
         source = str(path)
         base_dir = Path(base_dir) if base_dir is not None else path.parent
     spec = parse_study(raw, source)

@@ -5,10 +5,10 @@ import json
 import h5py
 import numpy as np
 import pytest
+from helpers import CASES, cli
 
 from granular_fv import load_case, open_snapshots
 from granular_fv.homogeneous import HomogeneousShear
-from helpers import CASES, cli
 
 CASE = CASES / "homogeneous_shear.toml"
 

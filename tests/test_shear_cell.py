@@ -1,7 +1,6 @@
 """The 1D shear cell: homogeneous limit, mass conservation, Johnson-Jackson walls,
 restarts, crashes and divergence."""
 
-import os
 import signal
 import subprocess
 import sys
@@ -10,6 +9,7 @@ import time
 import h5py
 import numpy as np
 import pytest
+from helpers import CASES, cli
 
 from granular_fv import load_case, open_snapshots, run
 from granular_fv.fields import FIELDS
@@ -17,7 +17,6 @@ from granular_fv.orientation import check_orientation
 from granular_fv.run import homogeneous_problem
 from granular_fv.simulation import simulation_from_case
 from granular_fv.tensors import unpack_orientation
-from helpers import CASES, cli
 
 SMALL = {"grid.ny": 40, "output.progress": 0.0}
 

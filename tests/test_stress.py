@@ -23,7 +23,8 @@ def test_isotropic_orientation_gives_sphere_stress():
 def test_alpha_zero_blind_to_orientation():
     d = shear_d()
     a = unpack_orientation(np.array([0.8, 0.1, 0.2, 0.05, 0.0]))
-    assert np.array_equal(stress(d, a, P, ETA, LAM, 0.0), stress(d, np.eye(3) / 3, P, ETA, LAM, 0.0))
+    iso = np.eye(3) / 3
+    assert np.array_equal(stress(d, a, P, ETA, LAM, 0.0), stress(d, iso, P, ETA, LAM, 0.0))
 
 
 def test_eq11_matches_eq4_in_simple_shear():
