@@ -149,3 +149,27 @@ def test_initial_state_outside_range_is_reported(tmp_path):
               "--set", "flow.nu=0.62", "--set", "flow.initial_perturbation=0.2")
     assert res.returncode in (2, 3)
     assert "nu" in res.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["shear_cell_adiabatic", "shear_cell"])
+def test_bundled_cells_at_full_resolution(tmp_path, name):
+    """The bundled cases as shipped (200 cells) reach steady state; the adiabatic one is the
+    homogeneous state, the Johnson-Jackson one conserves mass and has uniform stress."""
+    case = load_case(CASES / f"{name}.toml", {"output.progress": 0.0})
+    result = run(case, tmp_path / "cell.h5")
+    assert result.status == "steady"
+    ds = open_snapshots(tmp_path / "cell.h5")
+    assert_admissible(ds)
+    mass = ds["nu"].sum("y").values
+    assert np.max(np.abs(mass / mass[0] - 1)) < 1e-12
+    final = ds.isel(time=-1)
+    if name == "shear_cell_adiabatic":
+        ref = homogeneous_reference(case)
+        for field in ("Tstar", "S", "theta", "tau", "p"):
+            assert np.max(np.abs(final[field].values / ref[field] - 1)) < 1e-6
+    else:
+        sim = simulation_from_case(case)
+        tau = sim.engine.face_shear_stress(np.array([final[n].values
+                                                      for n in FIELDS + ("dpdy",)]))
+        assert np.max(np.abs(tau / tau.mean() - 1)) < 1e-7
