@@ -540,10 +540,12 @@ class Engine:
 
     def _wall_closures(self, q):
         """Johnson-Jackson closures for the state q (see granular_fv.boundaries)."""
-        qf = self.face_state(q)
-        k_face = self.viscous_coefficients(qf[NU], qf[TEMP], qf[A_ROWS])
-        return wall_closures(self.walls, q, k_face[0, 0, [0, -1]], self.geometry.dy,
-                             self.material)
+        walls_q = q[:, [0, -1]]  # the wall faces carry the wall cells' state ...
+        for side in (0, 1):  # ... except Dirichlet temperatures
+            if self.wall_value(TEMP, side) is not None:
+                walls_q[TEMP, side] = self.wall_value(TEMP, side)
+        k_wall = self.viscous_coefficients(walls_q[NU], walls_q[TEMP], walls_q[A_ROWS])
+        return wall_closures(self.walls, q, k_wall[0, 0], self.geometry.dy, self.material)
 
     def cell_pressure_gradient(self, q: np.ndarray) -> np.ndarray:
         """G = dp/dy at cells as the engine defines it (face means, wall cell values)."""
