@@ -41,7 +41,7 @@ from granular_fv.snapshots import SnapshotWriter, read_last
 log = logging.getLogger(__name__)
 
 #: Step growth after a step that converged within the given number of sweeps.
-GROWTH = ((4, 2.0), (7, 1.5))
+GROWTH = ((5, 4.0), (8, 2.5), (10, 1.5))
 MIN_DT_FRACTION = 1e-10  # give up when dt falls below this fraction of the first step
 
 

@@ -281,6 +281,7 @@ def test_bundled_shear_cell_study_parses():
     spec = parse_study(tomllib.loads(path.read_text()), str(path))
     assert spec["base"] == "shear_cell.toml"
     assert len(spec["points"]) == 6 * 5
-    assert {p["walls.specularity"] for p in spec["points"]} == {0.0, 0.001, 0.01, 0.1, 0.5,
+    assert {p["walls.specularity"] for p in spec["points"]} == {0.01, 0.05, 0.1, 0.25, 0.5,
                                                                  1.0}
+    assert spec["overrides"]["grid.ny"] == 100
     assert spec["overrides"]["walls.velocity"] == "johnson_jackson"
