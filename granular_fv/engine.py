@@ -146,6 +146,7 @@ class Engine:
         # magnitudes for finite-difference steps: nu, v, T
         self._scale_hint = np.ones(NF)
         self._scale_hint[[VX, VY]] = max(abs(w.wall_velocity) for w in walls) or 1.0
+        self._basis = self._viscous_basis()
         self.mesh = fipy.Grid1D(nx=ny, dx=self.geometry.dy)
         n, nf = ny, ny + 1
         self.q = fipy.CellVariable(mesh=self.mesh, elementshape=(NF,), value=0.0, hasOld=True)
@@ -236,22 +237,53 @@ class Engine:
             grad[:, VELOCITY_AXIS[row], GRADIENT_AXIS] = d
         return grad
 
+    def _viscous_basis(self):
+        """Basis of K from Eq. 4: K = eta (B_0 + sum_j a_j B_j) + lambda B_lambda.
+
+        sigma is linear in L, in (eta, lambda) and affine in the five A
+        components, so evaluating :func:`stress.stress` at unit values once
+        gives K exactly for any state.
+        """
+        alpha = self.material.alpha
+
+        def k_of(a5, eta, lam):
+            a = unpack_orientation(np.asarray(a5, float))
+            k = np.empty((2, 2))
+            for kcol, col in enumerate(VELOCITY_ROWS):
+                unit = np.zeros((3, 3))
+                unit[VELOCITY_AXIS[col], GRADIENT_AXIS] = 1.0
+                d = 0.5 * (unit + unit.T)
+                sig = stress(d, a, 0.0, eta, lam, alpha) - stress(0 * d, a, 0.0, eta, lam, alpha)
+                for irow, row in enumerate(VELOCITY_ROWS):
+                    k[irow, kcol] = -sig[VELOCITY_AXIS[row], GRADIENT_AXIS]
+            return k
+
+        zero = np.zeros(5)
+        b0 = k_of(zero, 1.0, 0.0)
+        bj = np.array([k_of(np.eye(5)[j], 1.0, 0.0) - b0 for j in range(5)])
+        return b0, bj, k_of(zero, 0.0, 1.0)
+
     def viscous_coefficients(self, nu, temperature, a5) -> np.ndarray:
         """K[i, k] = -d sigma_iy / d(dv_k/dy) (2, 2, ...) from Eq. 4 (sigma is linear in L)."""
         m = self.material
-        a = unpack_orientation(np.moveaxis(a5, 0, -1))
+        b0, bj, blam = self._basis
         eta = closures.shear_viscosity(nu, temperature, m)
         lam = closures.bulk_viscosity(nu, temperature, m)
-        base = stress(np.zeros(a.shape), a, 0.0, eta, lam, m.alpha)
-        k = np.empty((2, 2) + np.shape(nu))
-        for kcol, row in enumerate(VELOCITY_ROWS):
-            unit = np.zeros(a.shape)
-            unit[..., VELOCITY_AXIS[row], GRADIENT_AXIS] = 1.0
-            d = 0.5 * (unit + np.swapaxes(unit, -1, -2))
-            sig = stress(d, a, 0.0, eta, lam, m.alpha) - base
-            for irow, vrow in enumerate(VELOCITY_ROWS):
-                k[irow, kcol] = -sig[..., VELOCITY_AXIS[vrow], GRADIENT_AXIS]
-        return k
+        shape = b0[..., None] + np.einsum("jik,j...->ik...", bj, np.asarray(a5, float))
+        return eta * shape + lam * np.multiply.outer(blam, np.ones(np.shape(nu)))
+
+    def _viscous_derivative(self, qf, col):
+        """dK/d q_col at the face states qf: exact in A and T, central differences in nu."""
+        m = self.material
+        nu, temp, a5 = qf[NU], qf[TEMP], qf[A_ROWS]
+        b0, bj, blam = self._basis
+        if col >= A_ROWS.start:
+            eta = closures.shear_viscosity(nu, temp, m)
+            return eta * np.multiply.outer(bj[col - A_ROWS.start], np.ones(np.shape(nu)))
+        if col == TEMP:  # eta and lambda scale with T^(1/2)
+            return self.viscous_coefficients(nu, temp, a5) / (2.0 * temp)
+        return (self.viscous_coefficients(nu + H_NU, temp, a5)
+                - self.viscous_coefficients(nu - H_NU, temp, a5)) / (2.0 * H_NU)
 
     def _orientation_linearisation(self, a5, grad, temperature, psi):
         """Eq. 10 rate R(a5) (5, n) and its exact Jacobian dR/da (5, 5, n).
@@ -336,7 +368,7 @@ class Engine:
         dv_f = np.array([g.face_difference(q0[row]) for row in VELOCITY_ROWS])
         wall_dv = self._wall_gradients(q0, qf)
         for col in (NU, TEMP) + tuple(range(A_ROWS.start, A_ROWS.stop)):
-            dk = self._face_state_derivative(self.viscous_coefficients, qf, col)
+            dk = self._viscous_derivative(qf, col)
             dsigma = -np.einsum("ikf,kf->if", dk, dv_f)
             for i, row in enumerate(VELOCITY_ROWS):
                 self._flux_coupling(conv, src, row, col, dsigma[i], q0, interior)
