@@ -145,34 +145,27 @@ def pressure(nu, temperature, material: Material):
     )
 
 
+def _transport_scale(temperature, material: Material):
+    """rho_p d T^(1/2), the scale of eta, lambda and kappa [kg/(m s)]."""
+    return material.density * material.diameter * np.sqrt(temperature)
+
+
 def shear_viscosity(nu, temperature, material: Material):
     """Shear viscosity eta, Eq. 3 of the letter [Pa s]."""
-    return (
-        material.density
-        * material.diameter
-        * np.sqrt(temperature)
-        * shear_viscosity_factor(nu, material.restitution, material.nu_c)
-    )
+    m = material
+    return _transport_scale(temperature, m) * shear_viscosity_factor(nu, m.restitution, m.nu_c)
 
 
 def bulk_viscosity(nu, temperature, material: Material):
     """Bulk viscosity lambda [Pa s]."""
-    return (
-        material.density
-        * material.diameter
-        * np.sqrt(temperature)
-        * bulk_viscosity_factor(nu, material.restitution, material.nu_c)
-    )
+    m = material
+    return _transport_scale(temperature, m) * bulk_viscosity_factor(nu, m.restitution, m.nu_c)
 
 
 def conductivity(nu, temperature, material: Material):
     """Conductivity of granular temperature kappa [kg/(m s)]."""
-    return (
-        material.density
-        * material.diameter
-        * np.sqrt(temperature)
-        * conductivity_factor(nu, material.restitution, material.nu_c)
-    )
+    m = material
+    return _transport_scale(temperature, m) * conductivity_factor(nu, m.restitution, m.nu_c)
 
 
 def collisional_dissipation(nu, temperature, material: Material):
