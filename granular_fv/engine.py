@@ -1,17 +1,17 @@
 """The finite-volume engine: the balance laws of SPEC section 3.1 as one FiPy system.
 
-The nine unknowns ``nu, vx, vy, T, Axx, Ayy, Axy, Axz, Ayz`` live in one
-vector ``CellVariable`` (one sparse LU solve per sweep couples them all).
-Each sweep linearises the discrete equations about the latest iterate q0 and
-solves
+The nine unknowns ``nu, vx, vy, T, Axx, Ayy, Axy, Axz, Ayz`` and the auxiliary
+G = dp/dy live in one vector ``CellVariable`` (one sparse LU solve per sweep
+couples them all).  Each sweep linearises the discrete equations about the
+latest iterate q0 and solves
 
     TransientTerm(m) + CoupledCentralConvectionTerm(c)
         == DiffusionTerm(K) + FullyImplicitSourceTerm(R) + s
 
 with per-face (K, c) and per-cell (m, R, s) coefficient arrays refreshed in
 place.  Every linearisation is written as ``J (q - q0)`` plus the exact
-discrete operator at q0, so a converged sweep solves the nonlinear discrete
-equations exactly; the table below lists which parts sit in the matrix.
+discrete operator at q0 (deferred correction), so a converged sweep solves the
+nonlinear discrete equations exactly; the table lists what sits in the matrix.
 
 ==============================  =========================================  =======================
 continuous term                 FiPy term                                  implicit in
@@ -19,24 +19,26 @@ continuous term                 FiPy term                                  impli
 d nu/dt + d(nu v_y)/dy          Transient + Convection (nu,nu) & (nu,vy)   nu, v_y (Newton)
 pressure smoothing d F/dy       Diffusion (nu,nu), (nu,T) + Convection     nu, T, G
                                 (nu,G); G = dp/dy is a tenth unknown
-rho nu Dv/Dt                    Transient(rho nu) + Convection by mass     v (Picard in nu, v)
-                                flux with div-correction source
+rho nu Dv/Dt                    Transient(rho nu) + Convection by mass     v (Picard in v_y),
+                                flux with div-correction source            nu (Newton)
 -d sigma_iy/dy, viscous part    Diffusion (vi,vk) with K_ik = -d sigma_iy  v_x, v_y
                                 / d(dv_k/dy) from :func:`stress.stress`
--dp/dy                          Convection (vy,T), (vy,nu)                 T, nu (Newton)
+same, through eta(nu, T), A     Convection (vi, nu/T/A) + wall-cell terms  nu, T, A (Newton)
+-dp/dy                          Convection (vy,T), (vy,nu); walls: G       T, nu, G (Newton)
 rho nu g                        ImplicitSource (vi,nu)                     nu
 (3/2) rho nu DT/Dt              Transient + Convection as for v            T
-div(kappa grad T)               Diffusion (T,T)                            T
--sigma:D                        explicit source                            (lagged)
--Gamma ~ T^(3/2)                ImplicitSource (T,T) + source (Newton)     T
-Eq. 10 rate R(A, L, T)          ImplicitSource 5x5 Jacobian + source       A (Newton, exact: R is
-                                                                           quadratic in A)
+div(kappa grad T)               Diffusion (T,T) + Convection (T, nu/T)     T, nu (Newton)
+-sigma:D                        source + gradient couplings (T, v)         v, T, nu (Newton)
+-Gamma ~ T^(3/2)                ImplicitSource (T,T) + source              T, nu (Newton)
+Eq. 10 rate R(A, L, T, nu)      ImplicitSource 5x5 Jacobian + source,      A (exact: R is
+                                gradient couplings (A, v), (A, T/nu)       quadratic), v, T, nu
+Johnson-Jackson walls           wall-cell sources                          nu, v_x, T (Newton)
 ==============================  =========================================  =======================
 
 The mesh is ``fipy.Grid1D`` whose coordinate is the physical y (the gradient
 direction, SPEC section 2); walls are at y = 0 ("bottom") and y = H ("top").
 Conventions: :mod:`granular_fv.tensors`.  Boundary closures:
-:mod:`granular_fv.boundaries`.
+:mod:`granular_fv.boundaries`.  Details and verification: docs/numerics.md.
 """
 
 from __future__ import annotations
