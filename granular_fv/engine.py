@@ -149,6 +149,7 @@ class Engine:
         self._scale_hint = np.ones(NF)
         self._scale_hint[[VX, VY]] = max(abs(w.wall_velocity) for w in walls) or 1.0
         self._basis = self._viscous_basis()
+        self.max_mass_correction = 0.0  # largest relative shift of mean(nu) in a step
         self.mesh = fipy.Grid1D(nx=ny, dx=self.geometry.dy)
         n, nf = ny, ny + 1
         self.q = fipy.CellVariable(mesh=self.mesh, elementshape=(NF,), value=0.0, hasOld=True)
@@ -572,6 +573,26 @@ class Engine:
         src_m[row, col] -= div_slope
         src[row] -= g.divergence(slope_f * g.face_average(q0[col])) - q0[col] * div_slope
 
+    def _restore_total_mass(self, q1: np.ndarray, dt: float, t_new: float) -> None:
+        """Set the mean of nu from the exact conservation law (uniform cells).
+
+        The fluxes telescope, so the mass changes only by the linear solver's
+        round-off; but at large steps the uniform component of nu is fixed only by
+        the small transient term V/dt, and its round-off accumulates (2.7e-12 over
+        a 200-cell run with 100 s steps).  The mean is therefore set to
+        ``mean(nu_old) + dt mean(source)``.  The relative shift applied is kept in
+        ``max_mass_correction`` (tests assert it is round-off, < 1e-11).
+        """
+        g = self.geometry
+        target = self.q.old.value[NU].sum()
+        if self.source is not None:
+            target += dt * self.source(t_new, g.y)[NU].sum()
+        shift = (target - q1[NU].sum()) / g.n
+        self.max_mass_correction = max(self.max_mass_correction,
+                                       abs(shift) / max(abs(target) / g.n, 1e-300))
+        q1[NU] += shift
+        self.q.setValue(q1)
+
     def _wall_closures(self, q):
         """Johnson-Jackson closures for the state q (see granular_fv.boundaries)."""
         walls_q = q[:, [0, -1]]  # the wall faces carry the wall cells' state ...
@@ -634,6 +655,7 @@ class Engine:
             change = float(np.max(np.abs(q1 - self.q.old.value) / scales[:, None]))
             if update < max(UPDATE_FLOOR, min(self.sweep_settings.tolerance,
                                               CHANGE_FRACTION * change)):
+                self._restore_total_mass(q1, dt, t_new)
                 return True, sweep, residual, update
         return False, self.sweep_settings.max_sweeps, residual, update
 

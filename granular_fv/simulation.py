@@ -271,4 +271,5 @@ def run_engine_case(case: Case, path: Path, restart: bool = False,
         status = sim.run(write_initial=not restart)
         final = {k: float(np.mean(v)) for k, v in sim.fields().items()}
     final["rate"] = sim.rate
+    final["max_mass_correction"] = sim.engine.max_mass_correction
     return RunResult(path, status, sim.time, sim.step, final)

@@ -62,9 +62,11 @@ def test_johnson_jackson_cell(tmp_path):
     assert result.status == "steady"
     ds = open_snapshots(out)
     assert_admissible(ds)
-    # exact mass conservation over the whole run
+    # exact mass conservation over the whole run; the mean-nu projection only removes
+    # round-off (a real flux error would show up here as a large correction)
     mass = ds["nu"].sum("y").values
     assert np.max(np.abs(mass / mass[0] - 1)) < 1e-12
+    assert result.final["max_mass_correction"] < 1e-11
     final = ds.isel(time=-1)
     u_half = 0.5 * case.flow.wall_speed
     v_wall = float(final["vx"][-1])
@@ -162,7 +164,8 @@ def test_bundled_cells_at_full_resolution(tmp_path, name):
     ds = open_snapshots(tmp_path / "cell.h5")
     assert_admissible(ds)
     mass = ds["nu"].sum("y").values
-    assert np.max(np.abs(mass / mass[0] - 1)) < 1e-11
+    assert np.max(np.abs(mass / mass[0] - 1)) < 1e-12
+    assert result.final["max_mass_correction"] < 1e-11  # only round-off is projected out
     final = ds.isel(time=-1)
     if name == "shear_cell_adiabatic":
         ref = homogeneous_reference(case)
@@ -175,11 +178,3 @@ def test_bundled_cells_at_full_resolution(tmp_path, name):
         assert np.max(np.abs(tau / tau.mean() - 1)) < 1e-7
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known: with steps up to 100 s the LU round-off in the "
-                   "mass rows drifts the total mass by 2.7e-12 on 200 cells (1e-12 holds on 40)")
-def test_mass_at_full_resolution_to_1e12(tmp_path):
-    case = load_case(CASES / "shear_cell_adiabatic.toml", {"output.progress": 0.0})
-    run(case, tmp_path / "cell.h5")
-    mass = open_snapshots(tmp_path / "cell.h5")["nu"].sum("y").values
-    assert np.max(np.abs(mass / mass[0] - 1)) < 1e-12
