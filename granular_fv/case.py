@@ -33,7 +33,7 @@ from granular_fv.orientation import (
     OrientationParameters,
     check_orientation,
 )
-from granular_fv.tensors import pack_orientation, unpack_orientation
+from granular_fv.tensors import ISOTROPIC, pack_orientation, unpack_orientation
 
 log = logging.getLogger(__name__)
 
@@ -245,7 +245,7 @@ class Case:
     def initial_orientation(self) -> np.ndarray:
         """Initial A as five components."""
         if self.orientation.initial == "isotropic":
-            return np.array([1 / 3, 1 / 3, 0.0, 0.0, 0.0])
+            return ISOTROPIC.copy()
         arr = np.array(self.orientation.initial, dtype=float)
         return pack_orientation(arr) if arr.shape == (3, 3) else arr
 

@@ -71,7 +71,7 @@ from granular_fv.fipy_terms import (
 from granular_fv.material import Material
 from granular_fv.orientation import OrientationParameters, orientation_rate
 from granular_fv.stress import stress, stress_working
-from granular_fv.tensors import pack_orientation, unpack_orientation
+from granular_fv.tensors import ISOTROPIC, pack_orientation, unpack_orientation
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +83,6 @@ CHANGE_FRACTION = 1e-2
 UPDATE_FLOOR = 1e-13
 #: Step of the central differences in nu (closures are smooth away from nu = 0.4).
 H_NU = 1e-7
-ISOTROPIC = np.array([1.0, 1.0, 0.0, 0.0, 0.0]) / 3.0 * np.array([1, 1, 0, 0, 0])
 
 @dataclass(frozen=True)
 class SweepSettings:
@@ -288,17 +287,19 @@ class Engine:
         return (self.viscous_coefficients(nu + H_NU, temp, a5)
                 - self.viscous_coefficients(nu - H_NU, temp, a5)) / (2.0 * H_NU)
 
+    def _orientation_rate(self, a5, grad, temperature, psi):
+        """Eq. 10 rate R (5, n) of the five components a5 (5, n) at cells."""
+        return pack_orientation(orientation_rate(unpack_orientation(a5.T), grad, temperature,
+                                                 self.material.diameter, self.phi, psi)).T
+
     def _orientation_linearisation(self, a5, grad, temperature, psi):
         """Eq. 10 rate R(a5) (5, n) and its exact Jacobian dR/da (5, 5, n).
 
         R is quadratic in the five components, so a central difference with a
         unit step is exact to round-off.
         """
-        d = self.material.diameter
-
         def rate(comp):
-            return pack_orientation(orientation_rate(unpack_orientation(comp.T), grad,
-                                                     temperature, d, self.phi, psi)).T
+            return self._orientation_rate(comp, grad, temperature, psi)
 
         r0 = rate(a5)
         jac = np.empty((5, 5, a5.shape[1]))
@@ -382,7 +383,7 @@ class Engine:
                     self._local_coupling(src_m, src, row, col, inflow, q0, cell)
         # pressure: -dp/dy; the same discrete gradient defines the auxiliary row G
         for row in (VY, DPDY):
-            self._pressure_gradient(conv, src_m, src, row, q0, interior)
+            self._pressure_gradient(conv, src_m, src, row, q0, pf, dpf, interior)
         src_m[DPDY, DPDY] += 1.0
         trans[DPDY] = 0.0
         # free-slip / Johnson-Jackson walls: no viscous cross flux through the wall
@@ -404,9 +405,7 @@ class Engine:
             self._flux_coupling(conv, src, TEMP, col, -dkappa * dtemp_f, q0, interior)
         a_cell = unpack_orientation(a5.T)
         d_cell = 0.5 * (grad + np.swapaxes(grad, -1, -2))
-        sigma = stress(d_cell, a_cell, p, closures.shear_viscosity(nu, temp, m),
-                       closures.bulk_viscosity(nu, temp, m), m.alpha)
-        production = stress_working(sigma, d_cell)
+        production = self._working(nu, temp, a_cell, grad)
         dissipation = closures.collisional_dissipation(nu, temp, m)
         # Newton in T: the pressure working -p tr D is linear in T, the viscous
         # working scales with T^(1/2) and Gamma with T^(3/2)
@@ -451,7 +450,7 @@ class Engine:
         for col in VELOCITY_ROWS:
             unit = np.zeros_like(grad)
             unit[:, VELOCITY_AXIS[col], GRADIENT_AXIS] = 1.0
-            d_rate = self._orientation_linearisation(a5, grad + unit, temp, psi)[0] - rate
+            d_rate = self._orientation_rate(a5, grad + unit, temp, psi) - rate
             for i in range(5):
                 self._gradient_coupling(conv, src_m, src, A_ROWS.start + i, col, d_rate[i], q0,
                                         interior)
@@ -485,7 +484,7 @@ class Engine:
         self._c.setValue(conv[None])
         self._r.setValue(src_m)
         self._s.setValue(src)
-        return {"face_state": qf, "viscous": k_face, "grad": grad, "sigma": sigma,
+        return {"face_state": qf, "viscous": k_face, "grad": grad,
                 "production": production, "dissipation": dissipation, "wall": wall,
                 "mass_flux": mass_flux_f / rho}
 
@@ -498,17 +497,16 @@ class Engine:
                        closures.bulk_viscosity(nu, temp, m), m.alpha)
         return stress_working(sigma, d)
 
-    def _pressure_gradient(self, conv, src_m, src, row, q0, interior):
+    def _pressure_gradient(self, conv, src_m, src, row, q0, pf, dpf, interior):
         """Add +dp/dy (p = rho_p pf(nu) T) to the left-hand side of ``row``.
 
         Interior faces carry the mean of the two cell pressures, linearised as
         ``rho pf(nu0)_f T_f + p_nu,f (nu_f - nu0_f)``; wall faces carry the wall
-        cell's pressure (zero normal gradient), implicit in T and nu.
+        cell's pressure extrapolated with the unknown G = dp/dy, implicit in T,
+        nu and G.  ``pf`` and ``dpf`` are p/(rho_p T) and its nu-derivative at q0.
         """
-        g, m, n = self.geometry, self.material, self.geometry.n
-        rho, nu, temp = m.density, q0[NU], q0[TEMP]
-        pf = closures.pressure_factor(nu, m.restitution, m.nu_c)
-        dpf = _pressure_factor_derivative(nu, m)
+        g, n = self.geometry, self.geometry.n
+        rho, nu, temp = self.material.density, q0[NU], q0[TEMP]
         p_nu_f = g.face_average(rho * temp * dpf) * interior
         conv[row, TEMP] += g.face_average(rho * pf) * interior
         conv[row, NU] += p_nu_f

@@ -25,13 +25,12 @@ from granular_fv.material import Material
 from granular_fv.orientation import OrientationParameters, check_orientation, orientation_rate
 from granular_fv.stress import simple_shear_stress, stress, stress_working
 from granular_fv.tensors import (
+    ISOTROPIC,
     kinematics,
     pack_orientation,
     simple_shear_gradient,
     unpack_orientation,
 )
-
-ISOTROPIC = np.array([1.0 / 3.0, 1.0 / 3.0, 0.0, 0.0, 0.0])
 
 
 def homogeneous_rates(nu, temperature, a_components, velocity_gradient, material: Material,

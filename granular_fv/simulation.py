@@ -167,8 +167,6 @@ class Simulation:
             if steady:
                 status = "steady"
                 break
-        else:
-            pass
         if self.writer is not None and self.writer.count and status != "steady" and \
                 self._last_written_time() != self.time:
             self.write()

@@ -26,6 +26,8 @@ import numpy as np
 A_COMPONENTS: tuple[str, ...] = ("Axx", "Ayy", "Axy", "Axz", "Ayz")
 
 IDENTITY = np.eye(3)
+#: The five components of the isotropic orientation A = I/3.
+ISOTROPIC = np.array([1.0, 1.0, 0.0, 0.0, 0.0]) / 3.0
 
 
 def unpack_orientation(components: np.ndarray) -> np.ndarray:
