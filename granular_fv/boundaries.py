@@ -19,7 +19,7 @@ wall).  nu, g0 and T are taken in the wall cell.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -44,14 +44,30 @@ class WallCondition:
 
 @dataclass
 class WallClosures:
-    """Wall-cell sources per unit volume and wall-face values, both walls."""
+    """Wall-cell sources per unit volume and wall-face values at the two walls.
 
-    slip_face_velocity: np.ndarray  # v_x on the wall faces (2,) [m/s] (nan where Dirichlet)
-    traction: np.ndarray  # tau = -sigma_xy on the wall faces (2,) [Pa]
-    momentum_implicit: np.ndarray  # coefficient of v_x (n,) [kg/(m^3 s)]
-    momentum_explicit: np.ndarray  # (n,) [N/m^3]
-    energy_implicit: np.ndarray  # coefficient of T (n,) [kg/(m^3 s)]
-    energy_explicit: np.ndarray  # (n,) [W/m^3]
+    Every array has shape (2, ...): the wall (0 bottom, 1 top), then the
+    trailing shape of the wall-cell states they were computed for.
+    """
+
+    slip_face_velocity: np.ndarray  # v_x on the wall faces [m/s] (nan where Dirichlet)
+    traction: np.ndarray  # tau = -sigma_xy on the wall faces [Pa]
+    momentum_implicit: np.ndarray  # coefficient of v_x in the wall cell [kg/(m^3 s)]
+    momentum_explicit: np.ndarray  # [N/m^3]
+    energy_implicit: np.ndarray  # coefficient of T in the wall cell [kg/(m^3 s)]
+    energy_explicit: np.ndarray  # [W/m^3]
+
+    def momentum(self, wall_q):
+        """Wall traction per unit volume for the wall-cell states (fields, 2, ...)."""
+        return self.momentum_implicit * wall_q[VX] + self.momentum_explicit
+
+    def energy(self, wall_q):
+        """Wall energy flux per unit volume for the wall-cell states (fields, 2, ...)."""
+        return self.energy_implicit * wall_q[TEMP] + self.energy_explicit
+
+    def select(self, index) -> WallClosures:
+        """The closures of one trailing index (e.g. one state of a batch)."""
+        return WallClosures(*(getattr(self, f.name)[:, index] for f in fields(self)))
 
 
 def wall_friction_coefficient(nu, temperature, wall: WallCondition, m: Material):
@@ -67,35 +83,36 @@ def wall_dissipation_coefficient(nu, wall: WallCondition, m: Material):
     return SQRT3_PI / (4.0 * m.nu_c) * (1.0 - wall.wall_restitution**2) * m.density * nu * g0
 
 
-def wall_closures(walls, q, k_wall, dy: float, m: Material) -> WallClosures:
-    """Closures at both walls for the state q (9, n).
+def wall_closures(walls, wall_q, k_wall, dy: float, m: Material) -> WallClosures:
+    """Closures at both walls for the wall-cell states ``wall_q`` (fields, 2, ...).
 
-    ``k_wall`` (2,) is the viscous coefficient K_xx = -d sigma_xy/d(dv_x/dy)
-    on the two wall faces.
+    ``wall_q[:, 0]`` is the state of the bottom wall's cell and ``wall_q[:, 1]``
+    the top one's; any trailing axes are a batch (the engine evaluates
+    perturbed states at once for its Newton slopes).  ``k_wall`` (2, ...) is
+    the viscous coefficient K_xx = -d sigma_xy/d(dv_x/dy) on the two wall faces.
     """
-    n = q.shape[1]
-    out = WallClosures(np.full(2, np.nan), np.zeros(2), np.zeros(n), np.zeros(n), np.zeros(n),
-                       np.zeros(n))
-    for side, (cell, normal) in enumerate(((0, -1.0), (n - 1, 1.0))):
+    shape = wall_q.shape[1:]
+    out = WallClosures(np.full(shape, np.nan), *(np.zeros(shape) for _ in range(5)))
+    for side, normal in enumerate((-1.0, 1.0)):
         wall = walls[side]
-        nu, temp, v = q[NU, cell], q[TEMP, cell], q[VX, cell]
+        nu, temp, v = wall_q[NU, side], wall_q[TEMP, side], wall_q[VX, side]
         u_w = wall.wall_velocity
         if wall.velocity == "no_slip":
-            c_eff, v_face = None, u_w
+            v_face = u_w
         else:
             c = (wall_friction_coefficient(nu, temp, wall, m)
                  if wall.velocity == "johnson_jackson" else 0.0)
-            k = max(float(k_wall[side]), 1e-300)
+            k = np.maximum(k_wall[side], 1e-300)
             c_eff = c * k / (k + 0.5 * dy * c)
             v_face = v - c_eff * (v - u_w) * 0.5 * dy / k
             out.slip_face_velocity[side] = v_face
             out.traction[side] = normal * c_eff * (u_w - v)
-            out.momentum_implicit[cell] -= c_eff / dy
-            out.momentum_explicit[cell] += c_eff * u_w / dy
+            out.momentum_implicit[side] = -c_eff / dy
+            out.momentum_explicit[side] = c_eff * u_w / dy
         if wall.temperature == "johnson_jackson":
             c = wall_friction_coefficient(nu, temp, wall, m)
             d = wall_dissipation_coefficient(nu, wall, m)
             slip = v_face - u_w
-            out.energy_explicit[cell] += (c * slip**2 + 0.5 * d * temp**1.5) / dy
-            out.energy_implicit[cell] -= 1.5 * d * np.sqrt(temp) / dy
+            out.energy_explicit[side] = (c * slip**2 + 0.5 * d * temp**1.5) / dy
+            out.energy_implicit[side] = -1.5 * d * np.sqrt(temp) / dy
     return out

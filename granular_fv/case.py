@@ -180,6 +180,9 @@ class SolverSection:
                            doc="sweeps stop when the scaled update is below this and below "
                                "1% of the step's change")
     max_sweeps: int = key(12, low=1, doc="sweeps per step before the step is cut")
+    assembly: str = key("block", choices=("block", "terms"),
+                        doc="matrix assembly: one block-assembled FiPy term (fast) or FiPy's "
+                            "generic terms (the reference; same matrix, slower)")
 
 
 SECTIONS: dict[str, type] = {

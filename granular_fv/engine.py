@@ -64,6 +64,7 @@ from granular_fv.fields import (
     VY,
 )
 from granular_fv.fipy_terms import (
+    BlockFiniteVolumeTerm,
     CoupledCentralConvectionTerm,
     FullyImplicitSourceTerm,
     linear_solver,
@@ -83,6 +84,8 @@ CHANGE_FRACTION = 1e-2
 UPDATE_FLOOR = 1e-13
 #: Step of the central differences in nu (closures are smooth away from nu = 0.4).
 H_NU = 1e-7
+#: Fields in which the wall closures are linearised (Newton) in the wall cells.
+WALL_NEWTON_COLUMNS = (NU, VX, TEMP)
 
 @dataclass(frozen=True)
 class SweepSettings:
@@ -91,6 +94,7 @@ class SweepSettings:
     tolerance: float = 1e-6  # stop when the scaled update max|dq|/scale is below this
     max_sweeps: int = 12  # give up (the step is then cut) after this many sweeps
     smoothing: float = 0.5  # pressure-smoothing coefficient xi: D = xi dy / (rho_p c)
+    assembly: str = "block"  # "block" (BlockFiniteVolumeTerm) or "terms" (FiPy's generic terms)
 
 
 class Geometry1D:
@@ -152,33 +156,54 @@ class Engine:
         self.mesh = fipy.Grid1D(nx=ny, dx=self.geometry.dy)
         n, nf = ny, ny + 1
         self.q = fipy.CellVariable(mesh=self.mesh, elementshape=(NF,), value=0.0, hasOld=True)
-        self._m = fipy.CellVariable(mesh=self.mesh, elementshape=(NF,), value=1.0)
-        self._k = fipy.FaceVariable(mesh=self.mesh, elementshape=(NF, NF), value=0.0)
-        self._c = fipy.FaceVariable(mesh=self.mesh, elementshape=(1, NF, NF), value=0.0)
-        self._r = fipy.CellVariable(mesh=self.mesh, elementshape=(NF, NF), value=0.0)
-        self._s = fipy.CellVariable(mesh=self.mesh, elementshape=(NF,), value=0.0)
-        self.equation = (fipy.TransientTerm(coeff=self._m)
-                         + CoupledCentralConvectionTerm(coeff=self._c)
-                         == fipy.DiffusionTerm(coeff=self._k)
-                         + FullyImplicitSourceTerm(coeff=self._r) + self._s)
         self.solver = linear_solver()
-        self._constrain(nf)
+        mask, value = self._dirichlet_data(nf)
+        if sweep.assembly == "block":
+            self.equation = BlockFiniteVolumeTerm(self.mesh, NF, mask, value)
+        elif sweep.assembly == "terms":
+            self.equation = self._generic_equation(mask, value)
+        else:
+            raise ValueError(f"assembly must be 'block' or 'terms', not {sweep.assembly!r}")
         self._shape = (n, nf)
 
     # -- boundary constraints ----------------------------------------------
 
-    def _constrain(self, nf: int) -> None:
-        """Dirichlet data: v_y = 0 on walls, v_x at no-slip walls, T at fixed-T walls."""
-        for face, wall in ((0, self.walls[0]), (nf - 1, self.walls[1])):
-            for row, value in ((VY, 0.0),
-                               (VX, wall.wall_velocity if wall.velocity == "no_slip" else None),
-                               (TEMP, wall.wall_temperature if wall.temperature == "fixed"
-                                else None)):
-                if value is None:
-                    continue
-                mask = np.zeros((NF, nf), bool)
-                mask[row, face] = True
-                self.q.constrain(value, where=mask)
+    def _dirichlet_data(self, nf: int):
+        """Mask and values (NF, nf) of the Dirichlet data on the wall faces:
+        v_y = 0 on walls, v_x at no-slip walls, T at fixed-T walls."""
+        mask, value = np.zeros((NF, nf), bool), np.zeros((NF, nf))
+        for side, face in ((0, 0), (1, nf - 1)):
+            for row in range(NF):
+                data = self.wall_value(row, side)
+                if data is not None:
+                    mask[row, face], value[row, face] = True, data
+        return mask, value
+
+    def _generic_equation(self, mask, value):
+        """The same system from FiPy's generic terms (the reference for the block term)."""
+        mesh = self.mesh
+        self._m = fipy.CellVariable(mesh=mesh, elementshape=(NF,), value=1.0)
+        self._k = fipy.FaceVariable(mesh=mesh, elementshape=(NF, NF), value=0.0)
+        self._c = fipy.FaceVariable(mesh=mesh, elementshape=(1, NF, NF), value=0.0)
+        self._r = fipy.CellVariable(mesh=mesh, elementshape=(NF, NF), value=0.0)
+        self._s = fipy.CellVariable(mesh=mesh, elementshape=(NF,), value=0.0)
+        for row, face in zip(*np.nonzero(mask)):
+            where = np.zeros_like(mask)
+            where[row, face] = True
+            self.q.constrain(value[row, face], where=where)
+        return (fipy.TransientTerm(coeff=self._m) + CoupledCentralConvectionTerm(coeff=self._c)
+                == fipy.DiffusionTerm(coeff=self._k) + FullyImplicitSourceTerm(coeff=self._r)
+                + self._s)
+
+    def _set_coefficients(self, trans, diff, conv, src_m, src) -> None:
+        if isinstance(self.equation, BlockFiniteVolumeTerm):
+            self.equation.set_coefficients(trans, diff, conv[None], src_m, src)
+        else:
+            self._m.setValue(trans)
+            self._k.setValue(diff)
+            self._c.setValue(conv[None])
+            self._r.setValue(src_m)
+            self._s.setValue(src)
 
     def wall_value(self, row: int, side: int):
         """The Dirichlet value of a field at a wall (side 0 bottom, 1 top), or None."""
@@ -271,7 +296,8 @@ class Engine:
         b0, bj, blam = self._basis
         eta = closures.shear_viscosity(nu, temperature, m)
         lam = closures.bulk_viscosity(nu, temperature, m)
-        shape = b0[..., None] + np.einsum("jik,j...->ik...", bj, np.asarray(a5, float))
+        shape = np.einsum("jik,j...->ik...", bj, np.asarray(a5, float))
+        shape += b0.reshape(b0.shape + (1,) * (shape.ndim - 2))
         return eta * shape + lam * np.multiply.outer(blam, np.ones(np.shape(nu)))
 
     def _viscous_derivative(self, qf, col):
@@ -322,7 +348,9 @@ class Engine:
         a5 = q0[A_ROWS]
 
         # wall closures need the wall-face slip velocity (Johnson-Jackson)
-        wall = self._wall_closures(q0)
+        batch, steps = self._wall_batch(q0)
+        wall_batch = self._wall_closures(batch)
+        wall = wall_batch.select(0)
         qf = self.face_state(q0, slip=wall.slip_face_velocity)
         nu_f, vy_f, temp_f = qf[NU], qf[VY], qf[TEMP]
         k_face = self.viscous_coefficients(nu_f, temp_f, qf[A_ROWS])
@@ -462,28 +490,20 @@ class Engine:
                 self._local_coupling(src_m, src, row, NU, -trans[row] / nu * rate_old, q0)
 
         # -- walls (Johnson-Jackson traction and energy flux, per unit volume) -------
-        # Newton in the wall cell's nu, v_x and T (central differences of the closures)
-        for row, total in ((VX, _wall_momentum), (TEMP, _wall_energy)):
-            base = total(wall, q0)
-            src[row] += base
-            for col in (NU, VX, TEMP):
-                for cell in (0, n - 1):
-                    h = 1e-6 * max(abs(q0[col, cell]), 1e-3 * self._scale_hint[col])
-                    plus, minus = q0.copy(), q0.copy()
-                    plus[col, cell] += h
-                    minus[col, cell] -= h
-                    slope = (total(self._wall_closures(plus), plus)[cell]
-                             - total(self._wall_closures(minus), minus)[cell]) / (2 * h)
+        # Newton in the wall cell's nu, v_x and T: central differences of the
+        # closures, all perturbed states evaluated as one batch
+        for row, total in ((VX, wall_batch.momentum(batch)), (TEMP, wall_batch.energy(batch))):
+            for side, cell in ((0, 0), (1, n - 1)):
+                src[row, cell] += total[side, 0]
+                for k, col in enumerate(WALL_NEWTON_COLUMNS):
+                    slope = (total[side, 2 * k + 1] - total[side, 2 * k + 2]) / (
+                        2.0 * steps[k, side])
                     self._local_coupling(src_m, src, row, col, slope, q0, cell)
 
         if self.source is not None:
             src += self.source(t_new, g.y)
 
-        self._m.setValue(trans)
-        self._k.setValue(diff)
-        self._c.setValue(conv[None])
-        self._r.setValue(src_m)
-        self._s.setValue(src)
+        self._set_coefficients(trans, diff, conv, src_m, src)
         return {"face_state": qf, "viscous": k_face, "grad": grad,
                 "production": production, "dissipation": dissipation, "wall": wall,
                 "mass_flux": mass_flux_f / rho}
@@ -591,14 +611,28 @@ class Engine:
         q1[NU] += shift
         self.q.setValue(q1)
 
-    def _wall_closures(self, q):
-        """Johnson-Jackson closures for the state q (see granular_fv.boundaries)."""
-        walls_q = q[:, [0, -1]]  # the wall faces carry the wall cells' state ...
+    def _wall_batch(self, q0):
+        """Wall-cell states (NF, 2, 7): q0, then q0 -/+ h in each of WALL_NEWTON_COLUMNS.
+
+        Returns the batch and the steps h (3, 2) per column and wall.
+        """
+        wall_q = q0[:, [0, -1]]
+        batch = np.repeat(wall_q[:, :, None], 1 + 2 * len(WALL_NEWTON_COLUMNS), axis=2)
+        steps = np.empty((len(WALL_NEWTON_COLUMNS), 2))
+        for k, col in enumerate(WALL_NEWTON_COLUMNS):
+            steps[k] = 1e-6 * np.maximum(np.abs(wall_q[col]), 1e-3 * self._scale_hint[col])
+            batch[col, :, 2 * k + 1] += steps[k]
+            batch[col, :, 2 * k + 2] -= steps[k]
+        return batch, steps
+
+    def _wall_closures(self, wall_q):
+        """Johnson-Jackson closures for the wall-cell states wall_q (NF, 2, ...)."""
+        face_q = wall_q.copy()  # the wall faces carry the wall cells' state ...
         for side in (0, 1):  # ... except Dirichlet temperatures
             if self.wall_value(TEMP, side) is not None:
-                walls_q[TEMP, side] = self.wall_value(TEMP, side)
-        k_wall = self.viscous_coefficients(walls_q[NU], walls_q[TEMP], walls_q[A_ROWS])
-        return wall_closures(self.walls, q, k_wall[0, 0], self.geometry.dy, self.material)
+                face_q[TEMP, side] = self.wall_value(TEMP, side)
+        k_wall = self.viscous_coefficients(face_q[NU], face_q[TEMP], face_q[A_ROWS])
+        return wall_closures(self.walls, wall_q, k_wall[0, 0], self.geometry.dy, self.material)
 
     def cell_pressure_gradient(self, q: np.ndarray) -> np.ndarray:
         """G = dp/dy at cells as the engine defines it (face means, wall cell values)."""
@@ -656,16 +690,6 @@ class Engine:
                 self._restore_total_mass(q1, dt, t_new)
                 return True, sweep, residual, update
         return False, self.sweep_settings.max_sweeps, residual, update
-
-
-def _wall_momentum(wall, q):
-    """Wall traction per unit volume in the wall cells (n,)."""
-    return wall.momentum_implicit * q[VX] + wall.momentum_explicit
-
-
-def _wall_energy(wall, q):
-    """Wall energy flux per unit volume in the wall cells (n,)."""
-    return wall.energy_implicit * q[TEMP] + wall.energy_explicit
 
 
 def _pressure_factor_derivative(nu, m: Material):

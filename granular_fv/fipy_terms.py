@@ -21,6 +21,8 @@ os.environ.setdefault("FIPY_SOLVERS", "scipy")
 
 import fipy  # noqa: E402
 import numpy as np  # noqa: E402
+import scipy.sparse  # noqa: E402
+from fipy.terms.nonDiffusionTerm import _NonDiffusionTerm  # noqa: E402
 
 
 class FullyImplicitSourceTerm(fipy.ImplicitSourceTerm):
@@ -32,7 +34,11 @@ class FullyImplicitSourceTerm(fipy.ImplicitSourceTerm):
 
 
 class CoupledCentralConvectionTerm(fipy.CentralDifferenceConvectionTerm):
-    """Central convection ``div(c_ij var_j)`` with the constraint RHS summed over j."""
+    """Central convection ``div(c_ij var_j)`` with the constraint RHS summed over 
+    FiPy 4.0.3 supports a coupled (vector-variable) convection coefficient in
+    1D only: for dim > 1 it broadcasts the face projections against the wrong
+    axes.  :class:`BlockFiniteVolumeTerm` has no such limit.
+    """
 
     def _buildMatrix(self, var, SparseMatrix, boundaryConditions=(), dt=None,
                      transientGeomCoeff=None, diffusionGeomCoeff=None):
@@ -54,3 +60,136 @@ def linear_solver(tolerance: float = 1e-12, iterations: int = 3):
     and iterations are set explicitly.
     """
     return fipy.LinearLUSolver(tolerance=tolerance, criterion="RHS", iterations=iterations)
+
+
+class BlockFiniteVolumeTerm(_NonDiffusionTerm):
+    """The whole coupled system as one FiPy term, assembled block by block.
+
+    For a vector ``CellVariable`` q of ``n_fields`` components it builds the
+    same linear system as
+
+        TransientTerm(m) + CoupledCentralConvectionTerm(c)
+            == DiffusionTerm(K) + FullyImplicitSourceTerm(R) + s
+
+    (one (N, N) block per cell and per interior face) directly from the
+    coefficient arrays, in vectorised NumPy, instead of term by term through
+    FiPy's generic operator variables.  It works on any orthogonal FiPy mesh:
+    the geometry comes from the mesh's face-cell connectivity, face areas,
+    normals and cell distances.  Value constraints (Dirichlet data) are given
+    once, as a mask and values on the faces, and enter the diffusion part as
+    FiPy's constraints do; convection coefficients must vanish on exterior
+    faces (no advective flux through a wall).
+
+    The matrix equals FiPy's own build to round-off
+    (``tests/test_block_term.py``).
+    """
+
+    def __init__(self, mesh, n_fields: int, dirichlet_mask=None, dirichlet_value=None):
+        super().__init__(coeff=1.0)
+        self.mesh = mesh
+        self.n_fields = nfld = n_fields
+        cells = mesh.numberOfCells
+        ids = np.ma.getdata(mesh.faceCellIDs)
+        interior = np.asarray(mesh.interiorFaces, bool)
+        self._interior = interior
+        self._exterior_cells = ids[0, ~interior]
+        self._area = np.asarray(mesh._faceAreas, float)
+        self._normals = np.asarray(mesh.faceNormals, float)
+        self._distance = np.asarray(mesh._cellDistances, float)
+        self._volume = np.asarray(mesh.cellVolumes, float)
+        p, q = ids[0, interior], ids[1, interior]
+        nf = int(interior.sum())
+        # incidence of the interior faces on their two cells, plain and signed by the
+        # face normal (out of the first cell), for the diagonal blocks
+        rows = np.concatenate([p, q])
+        cols = np.concatenate([np.arange(nf), np.arange(nf)])
+        self._incidence = scipy.sparse.csr_matrix((np.ones(2 * nf), (rows, cols)),
+                                              shape=(cells, nf))
+        self._signed_incidence = scipy.sparse.csr_matrix(
+            (np.concatenate([np.ones(nf), -np.ones(nf)]), (rows, cols)), shape=(cells, nf))
+        # COO pattern of all blocks: rows i*cells + P, columns j*cells + Q
+        i_idx, j_idx = np.meshgrid(np.arange(nfld), np.arange(nfld), indexing="ij")
+        i_idx, j_idx = i_idx[..., None], j_idx[..., None]
+        block_rows = [i_idx * cells + np.arange(cells), i_idx * cells + p, i_idx * cells + q]
+        block_cols = [j_idx * cells + np.arange(cells), j_idx * cells + q, j_idx * cells + p]
+        row = np.concatenate([np.broadcast_to(r, (nfld, nfld, r.shape[-1])).ravel()
+                              for r in block_rows])
+        col = np.concatenate([np.broadcast_to(c, (nfld, nfld, c.shape[-1])).ravel()
+                              for c in block_cols])
+        self._order = np.lexsort((col, row))
+        self._row, self._col = row[self._order], col[self._order]
+        self._size = nfld * cells
+        faces = len(self._area)
+        self._dirichlet_mask = (np.zeros((nfld, faces), bool) if dirichlet_mask is None
+                                else np.asarray(dirichlet_mask, bool))
+        self._dirichlet_value = (np.zeros((nfld, faces)) if dirichlet_value is None
+                                 else np.asarray(dirichlet_value, float))
+        if np.any(self._dirichlet_mask[:, interior]):
+            raise ValueError("value constraints are allowed on exterior faces only")
+        self.set_coefficients(np.ones((nfld, cells)), np.zeros((nfld, nfld, faces)),
+                              np.zeros((self._normals.shape[0], nfld, nfld, faces)),
+                              np.zeros((nfld, nfld, cells)), np.zeros((nfld, cells)))
+
+    def set_coefficients(self, transient, diffusion, convection, source_matrix, source):
+        """Coefficient arrays: m (N, cells), K (N, N, faces), c (dim, N, N, faces),
+        R (N, N, cells) and s (N, cells)."""
+        self.transient = transient
+        self.diffusion = diffusion
+        self.convection = convection
+        self.source_matrix = source_matrix
+        self.source = source
+
+    def linear_system(self, old, dt):
+        """(matrix, rhs) of FiPy's sign convention for the old values (N, cells)."""
+        nfld, interior = self.n_fields, self._interior
+        vol = self._volume
+        # face flux coefficients: convection (central weights 1/2) and diffusion
+        conv = np.einsum("dijf,df->ijf", self.convection, self._normals) * self._area
+        if np.any(conv[..., ~interior]):
+            raise ValueError("convection coefficients must vanish on exterior faces")
+        diff = self.diffusion * (self._area / self._distance)
+        ci, di = 0.5 * conv[..., interior], diff[..., interior]
+        # cell blocks: m V/dt - V R, plus each face's share for its two cells
+        diag = -self.source_matrix * vol
+        idx = np.arange(nfld)
+        diag[idx, idx] += self.transient * (vol / dt)
+        diag += self._face_to_cells(ci, di)
+        rhs = self.transient * (vol / dt) * old + self.source * vol
+        # value constraints: flux K (q_b - q_P) / d through the exterior faces
+        ext = ~interior
+        dext = diff[..., ext] * self._dirichlet_mask[None, :, ext]
+        cells = self._exterior_cells
+        np.add.at(diag, (slice(None), slice(None), cells), dext)
+        np.add.at(rhs, (slice(None), cells),
+                  np.einsum("ijf,jf->if", dext, self._dirichlet_value[:, ext]))
+        data = np.concatenate([diag.ravel(), (ci - di).ravel(), (-ci - di).ravel()])
+        data = data[self._order]
+        keep = data != 0.0
+        row, col = self._row[keep], self._col[keep]
+        indptr = np.zeros(self._size + 1, dtype=np.int64)
+        np.cumsum(np.bincount(row, minlength=self._size), out=indptr[1:])
+        matrix = scipy.sparse.csr_matrix((data[keep], col, indptr),
+                                         shape=(self._size, self._size))
+        return matrix, rhs.ravel()
+
+    def _face_to_cells(self, ci, di):
+        """Diagonal-block shares of the interior faces: +c/2 + D for the owner, -c/2 + D for
+        the neighbour."""
+        nfld = self.n_fields
+        share = (self._signed_incidence @ ci.reshape(nfld * nfld, -1).T
+                 + self._incidence @ di.reshape(nfld * nfld, -1).T)
+        return share.T.reshape(nfld, nfld, -1)
+
+    def _buildMatrix(self, var, SparseMatrix, boundaryConditions=(), dt=None,
+                     transientGeomCoeff=None, diffusionGeomCoeff=None):
+        from fipy.matrices.scipyMatrix import _ScipyMeshMatrix
+
+        matrix, rhs = self.linear_system(np.asarray(var.old.value), dt)
+        return var, _ScipyMeshMatrix(mesh=self.mesh, numberOfVariables=self.n_fields,
+                                     numberOfEquations=self.n_fields, matrix=matrix), rhs
+
+    def _checkCoeff(self, var):
+        pass
+
+    def __repr__(self):
+        return f"BlockFiniteVolumeTerm(n_fields={self.n_fields})"

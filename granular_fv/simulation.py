@@ -211,7 +211,8 @@ def engine_from_case(case: Case) -> Engine:
     gravity = (g.magnitude * np.sin(beta), -g.magnitude * np.cos(beta))
     return Engine(case.material_model(), case.orientation_model(), case.grid.ny,
                   case.grid.height, walls_from_case(case), gravity,
-                  SweepSettings(case.solver.sweep_tol, case.solver.max_sweeps))
+                  SweepSettings(case.solver.sweep_tol, case.solver.max_sweeps,
+                                assembly=case.solver.assembly))
 
 
 def initial_state(case: Case, engine: Engine) -> np.ndarray:
