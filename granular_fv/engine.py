@@ -70,7 +70,11 @@ from granular_fv.fipy_terms import (
     linear_solver,
 )
 from granular_fv.material import Material
-from granular_fv.orientation import OrientationParameters, orientation_rate
+from granular_fv.orientation import (
+    OrientationParameters,
+    orientation_rate,
+    orientation_rate_jacobian,
+)
 from granular_fv.stress import stress, stress_working
 from granular_fv.tensors import ISOTROPIC, pack_orientation, unpack_orientation
 
@@ -84,6 +88,8 @@ CHANGE_FRACTION = 1e-2
 UPDATE_FLOOR = 1e-13
 #: Step of the central differences in nu (closures are smooth away from nu = 0.4).
 H_NU = 1e-7
+#: Change of the full A (3x3) per unit change of each of its five stored components.
+A_DIRECTIONS = unpack_orientation(np.eye(5)) - unpack_orientation(np.zeros(5))
 #: Fields in which the wall closures are linearised (Newton) in the wall cells.
 WALL_NEWTON_COLUMNS = (NU, VX, TEMP)
 
@@ -300,40 +306,40 @@ class Engine:
         shape += b0.reshape(b0.shape + (1,) * (shape.ndim - 2))
         return eta * shape + lam * np.multiply.outer(blam, np.ones(np.shape(nu)))
 
-    def _viscous_derivative(self, qf, col):
-        """dK/d q_col at the face states qf: exact in A and T, central differences in nu."""
-        m = self.material
-        nu, temp, a5 = qf[NU], qf[TEMP], qf[A_ROWS]
-        b0, bj, blam = self._basis
-        if col >= A_ROWS.start:
-            eta = closures.shear_viscosity(nu, temp, m)
-            return eta * np.multiply.outer(bj[col - A_ROWS.start], np.ones(np.shape(nu)))
-        if col == TEMP:  # eta and lambda scale with T^(1/2)
-            return self.viscous_coefficients(nu, temp, a5) / (2.0 * temp)
-        return (self.viscous_coefficients(nu + H_NU, temp, a5)
-                - self.viscous_coefficients(nu - H_NU, temp, a5)) / (2.0 * H_NU)
+    def _viscous_derivatives(self, qf, k_face):
+        """dK/d q_col (2, 2, n+1) at the face states qf for nu, T and the five A components.
 
-    def _orientation_rate(self, a5, grad, temperature, psi):
-        """Eq. 10 rate R (5, n) of the five components a5 (5, n) at cells."""
-        return pack_orientation(orientation_rate(unpack_orientation(a5.T), grad, temperature,
-                                                 self.material.diameter, self.phi, psi)).T
+        Exact in A (K is affine in A) and T (K scales with T^(1/2)); a central
+        difference in nu, both states evaluated as one batch.
+        """
+        nu, temp, a5 = qf[NU], qf[TEMP], qf[A_ROWS]
+        eta = closures.shear_viscosity(nu, temp, self.material)
+        _, bj, _ = self._basis
+        pm = np.array([H_NU, -H_NU])[:, None]
+        k_pm = self.viscous_coefficients(nu + pm, np.broadcast_to(temp, (2,) + temp.shape),
+                                         np.broadcast_to(a5[:, None], (5, 2) + temp.shape))
+        out = {NU: (k_pm[:, :, 0] - k_pm[:, :, 1]) / (2.0 * H_NU), TEMP: k_face / (2.0 * temp)}
+        for j in range(5):
+            out[A_ROWS.start + j] = eta * bj[j][..., None]
+        return out
 
     def _orientation_linearisation(self, a5, grad, temperature, psi):
-        """Eq. 10 rate R(a5) (5, n) and its exact Jacobian dR/da (5, 5, n).
+        """Eq. 10 rate R (5, n), its Jacobian dR/da (5, 5, n) and dR/d(dv_k/dy) (2, 5, n).
 
-        R is quadratic in the five components, so a central difference with a
-        unit step is exact to round-off.
+        The Jacobian is exact (:func:`orientation_rate_jacobian`); R is linear
+        in L, so dR/dL_k is the rate for a unit L_k without relaxation.
         """
-        def rate(comp):
-            return self._orientation_rate(comp, grad, temperature, psi)
-
-        r0 = rate(a5)
-        jac = np.empty((5, 5, a5.shape[1]))
-        for col in range(5):
-            step = np.zeros((5, 1))
-            step[col] = 1.0
-            jac[:, col] = 0.5 * (rate(a5 + step) - rate(a5 - step))
-        return r0, jac
+        m = self.material
+        a = unpack_orientation(a5.T)
+        rate = orientation_rate(a, grad, temperature, m.diameter, self.phi, psi)
+        jac = orientation_rate_jacobian(a, grad, temperature, m.diameter, self.phi, psi,
+                                        A_DIRECTIONS)
+        units = np.zeros((len(VELOCITY_ROWS), 1, 3, 3))
+        for k, col in enumerate(VELOCITY_ROWS):
+            units[k, 0, VELOCITY_AXIS[col], GRADIENT_AXIS] = 1.0
+        slopes = orientation_rate(a, units, temperature, m.diameter, self.phi, 0.0)
+        return (pack_orientation(rate).T, pack_orientation(jac).transpose(2, 1, 0),
+                np.swapaxes(pack_orientation(slopes), -1, -2))
 
     def assemble(self, q0: np.ndarray, t_new: float, dt: float | None = None) -> dict:
         """Refresh every coefficient array from the iterate q0 (9, n).
@@ -399,8 +405,7 @@ class Engine:
         # and on the walls (where the face state is the wall cell's)
         dv_f = np.array([g.face_difference(q0[row]) for row in VELOCITY_ROWS])
         wall_dv = self._wall_gradients(q0, qf)
-        for col in (NU, TEMP) + tuple(range(A_ROWS.start, A_ROWS.stop)):
-            dk = self._viscous_derivative(qf, col)
+        for col, dk in self._viscous_derivatives(qf, k_face).items():
             dsigma = -np.einsum("ikf,kf->if", dk, dv_f)
             for i, row in enumerate(VELOCITY_ROWS):
                 self._flux_coupling(conv, src, row, col, dsigma[i], q0, interior)
@@ -427,14 +432,24 @@ class Engine:
         diff[TEMP, TEMP] += kappa_f
         # Newton in T and nu of the conductive flux -kappa dT/dy
         dtemp_f = g.face_difference(temp)
+        kappa_pm = closures.conductivity(nu_f + np.array([H_NU, -H_NU])[:, None], temp_f, m)
+        dkappa = {NU: (kappa_pm[0] - kappa_pm[1]) / (2.0 * H_NU),
+                  TEMP: kappa_f / (2.0 * temp_f)}  # kappa scales with T^(1/2)
         for col in (NU, TEMP):
-            dkappa = self._face_state_derivative(
-                lambda nu_, t_, _a: closures.conductivity(nu_, t_, m), qf, col)
-            self._flux_coupling(conv, src, TEMP, col, -dkappa * dtemp_f, q0, interior)
+            self._flux_coupling(conv, src, TEMP, col, -dkappa[col] * dtemp_f, q0, interior)
         a_cell = unpack_orientation(a5.T)
         d_cell = 0.5 * (grad + np.swapaxes(grad, -1, -2))
-        production = self._working(nu, temp, a_cell, grad)
-        dissipation = closures.collisional_dissipation(nu, temp, m)
+        # -sigma:D at q0, at nu -/+ H_NU and at dv_k/dy -/+ 1, as one batch
+        pm = np.array([0.0, H_NU, -H_NU])[:, None]
+        units = np.zeros((4,) + grad.shape)
+        for k, row in enumerate(VELOCITY_ROWS):
+            units[2 * k:2 * k + 2, :, VELOCITY_AXIS[row], GRADIENT_AXIS] = [[1.0], [-1.0]]
+        working = self._working(np.concatenate([nu + pm, np.repeat(nu[None], 4, axis=0)]), temp,
+                                a_cell, np.concatenate([np.repeat(grad[None], 3, axis=0),
+                                                        grad + units]))
+        production = working[0]
+        dissipation_pm = closures.collisional_dissipation(nu + pm, temp, m)
+        dissipation = dissipation_pm[0]
         # Newton in T: the pressure working -p tr D is linear in T, the viscous
         # working scales with T^(1/2) and Gamma with T^(3/2)
         pressure_working = -p * np.trace(d_cell, axis1=-2, axis2=-1)
@@ -443,21 +458,16 @@ class Engine:
         src_m[TEMP, TEMP] += (pressure_working + 0.5 * viscous_working
                               - 1.5 * dissipation) / temp
         # Newton in nu of the local energy sources (g0 is steep in dense flow)
-        net = [self._working(nu + sgn * H_NU, temp, a_cell, grad)
-               - closures.collisional_dissipation(nu + sgn * H_NU, temp, m)
-               for sgn in (1.0, -1.0)]
+        net = working[1:3] - dissipation_pm[1:3]
         self._local_coupling(src_m, src, TEMP, NU, (net[0] - net[1]) / (2 * H_NU), q0)
         # Newton in the velocity gradients: -sigma:D is quadratic in L, so a
         # unit central difference gives d(-sigma:D)/d(dv_k/dy) exactly
-        for row in VELOCITY_ROWS:
-            unit = np.zeros_like(grad)
-            unit[:, VELOCITY_AXIS[row], GRADIENT_AXIS] = 1.0
-            slope = 0.5 * (self._working(nu, temp, a_cell, grad + unit)
-                           - self._working(nu, temp, a_cell, grad - unit))
+        for k, row in enumerate(VELOCITY_ROWS):
+            slope = 0.5 * (working[3 + 2 * k] - working[4 + 2 * k])
             self._gradient_coupling(conv, src_m, src, TEMP, row, slope, q0, interior)
 
         # -- orientation (Eq. 10) -----------------------------------------------------
-        rate, jac = self._orientation_linearisation(a5, grad, temp, psi)
+        rate, jac, rate_slopes = self._orientation_linearisation(a5, grad, temp, psi)
         for i in range(5):
             row = A_ROWS.start + i
             conv[row, row] += vy_f * interior
@@ -475,10 +485,7 @@ class Engine:
             row = A_ROWS.start + i
             self._local_coupling(src_m, src, row, TEMP, d_rate_d_temp[i], q0)
             self._local_coupling(src_m, src, row, NU, d_rate_d_nu[i], q0)
-        for col in VELOCITY_ROWS:
-            unit = np.zeros_like(grad)
-            unit[:, VELOCITY_AXIS[col], GRADIENT_AXIS] = 1.0
-            d_rate = self._orientation_rate(a5, grad + unit, temp, psi) - rate
+        for col, d_rate in zip(VELOCITY_ROWS, rate_slopes):
             for i in range(5):
                 self._gradient_coupling(conv, src_m, src, A_ROWS.start + i, col, d_rate[i], q0,
                                         interior)
@@ -509,7 +516,7 @@ class Engine:
                 "mass_flux": mass_flux_f / rho}
 
     def _working(self, nu, temp, a_cell, grad):
-        """-sigma:D at cells for velocity gradients grad (n, 3, 3)."""
+        """-sigma:D at cells for velocity gradients grad (..., n, 3, 3) and nu (..., n)."""
         m = self.material
         d = 0.5 * (grad + np.swapaxes(grad, -1, -2))
         sigma = stress(d, a_cell, closures.pressure(nu, temp, m),
@@ -542,15 +549,6 @@ class Engine:
         """Make a cell source ``slope * q_col`` implicit (deferred correction)."""
         src_m[row, col, cell] += slope
         src[row, cell] -= slope * q0[col, cell]
-
-    @staticmethod
-    def _face_state_derivative(fn, qf, col):
-        """d fn(nu_f, T_f, A_f)/d q_col,f by central differences (exact where fn is linear)."""
-        step = np.zeros_like(qf)
-        step[col] = 1.0 if col >= A_ROWS.start else 1e-6 * np.abs(qf[col])
-        plus, minus = qf + step, qf - step
-        args = lambda q: (q[NU], q[TEMP], q[A_ROWS])  # noqa: E731
-        return (fn(*args(plus)) - fn(*args(minus))) / (2.0 * step[col])
 
     def _wall_gradients(self, q0, qf):
         """(v_w - v_P)/(dy/2) (inward, per velocity component) at the two walls.

@@ -107,18 +107,16 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
                                               shape=(cells, nf))
         self._signed_incidence = scipy.sparse.csr_matrix(
             (np.concatenate([np.ones(nf), -np.ones(nf)]), (rows, cols)), shape=(cells, nf))
-        # COO pattern of all blocks: rows i*cells + P, columns j*cells + Q
+        # COO pattern of every block, by group (cell blocks, then the (P, Q) and (Q, P)
+        # blocks of the interior faces): rows i*cells + P, columns j*cells + Q
         i_idx, j_idx = np.meshgrid(np.arange(nfld), np.arange(nfld), indexing="ij")
-        i_idx, j_idx = i_idx[..., None], j_idx[..., None]
-        block_rows = [i_idx * cells + np.arange(cells), i_idx * cells + p, i_idx * cells + q]
-        block_cols = [j_idx * cells + np.arange(cells), j_idx * cells + q, j_idx * cells + p]
-        row = np.concatenate([np.broadcast_to(r, (nfld, nfld, r.shape[-1])).ravel()
-                              for r in block_rows])
-        col = np.concatenate([np.broadcast_to(c, (nfld, nfld, c.shape[-1])).ravel()
-                              for c in block_cols])
-        self._order = np.lexsort((col, row))
-        self._row, self._col = row[self._order], col[self._order]
+        i_idx, j_idx = i_idx.reshape(-1, 1), j_idx.reshape(-1, 1)
+        self._group_rows = (i_idx * cells + np.arange(cells), i_idx * cells + p,
+                            i_idx * cells + q)
+        self._group_cols = (j_idx * cells + np.arange(cells), j_idx * cells + q,
+                            j_idx * cells + p)
         self._size = nfld * cells
+        self._patterns = {}  # compressed-column layouts, by the set of non-zero blocks
         faces = len(self._area)
         self._dirichlet_mask = (np.zeros((nfld, faces), bool) if dirichlet_mask is None
                                 else np.asarray(dirichlet_mask, bool))
@@ -140,7 +138,11 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
         self.source = source
 
     def linear_system(self, old, dt):
-        """(matrix, rhs) of FiPy's sign convention for the old values (N, cells)."""
+        """(matrix, rhs) for the old values (N, cells), in FiPy's sign convention.
+
+        The matrix is compressed-column (what SuperLU factorises) without
+        stored zeros; unknown k*cells + P is field k in cell P, as in FiPy.
+        """
         nfld, interior = self.n_fields, self._interior
         vol = self._volume
         # face flux coefficients: convection (central weights 1/2) and diffusion
@@ -162,15 +164,31 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
         np.add.at(diag, (slice(None), slice(None), cells), dext)
         np.add.at(rhs, (slice(None), cells),
                   np.einsum("ijf,jf->if", dext, self._dirichlet_value[:, ext]))
-        data = np.concatenate([diag.ravel(), (ci - di).ravel(), (-ci - di).ravel()])
-        data = data[self._order]
-        keep = data != 0.0
-        row, col = self._row[keep], self._col[keep]
-        indptr = np.zeros(self._size + 1, dtype=np.int64)
-        np.cumsum(np.bincount(row, minlength=self._size), out=indptr[1:])
-        matrix = scipy.sparse.csr_matrix((data[keep], col, indptr),
+        nn = nfld * nfld
+        groups = (diag.reshape(nn, -1), (ci - di).reshape(nn, -1), (-ci - di).reshape(nn, -1))
+        active = tuple(np.any(g, axis=1) for g in groups)
+        order, rows, bounds = self._pattern(active)
+        data = np.concatenate([g[a].ravel() for g, a in zip(groups, active)])[order]
+        kept = np.flatnonzero(data)  # zeros are not stored, as in FiPy's own build
+        matrix = scipy.sparse.csc_matrix((data[kept], rows[kept], np.searchsorted(kept, bounds)),
                                          shape=(self._size, self._size))
         return matrix, rhs.ravel()
+
+    def _pattern(self, active):
+        """Compressed-column layout of the blocks flagged in ``active`` (one mask per group).
+
+        Returns the permutation of their entries into column order, the row index
+        of each and the bounds of each column (cached: the set of coupled field
+        pairs rarely changes between sweeps).
+        """
+        key = b"".join(a.tobytes() for a in active)
+        if key not in self._patterns:
+            row = np.concatenate([r[a].ravel() for r, a in zip(self._group_rows, active)])
+            col = np.concatenate([c[a].ravel() for c, a in zip(self._group_cols, active)])
+            order = np.lexsort((row, col))
+            self._patterns[key] = (order, row[order],
+                                   np.searchsorted(col[order], np.arange(self._size + 1)))
+        return self._patterns[key]
 
     def _face_to_cells(self, ci, di):
         """Diagonal-block shares of the interior faces: +c/2 + D for the owner, -c/2 + D for

@@ -87,6 +87,28 @@ def orientation_rate(a, velocity_gradient, temperature, diameter, phi, psi):
     )
 
 
+def orientation_rate_jacobian(a, velocity_gradient, temperature, diameter, phi, psi,
+                              directions):
+    """Derivative of :func:`orientation_rate` with respect to A along ``directions``.
+
+    ``J(E) = (W + phi D).E - E.(W - phi D) - 2 phi (E:D) A
+    - (2 phi (A:D) + psi T^(1/2) / d) E``
+
+    Eq. 10 is quadratic in A, so ``R(A + E) = R(A) + J(E) - 2 phi (E:D) E``
+    exactly.  ``directions`` E is (k, 3, 3); ``a`` and ``velocity_gradient``
+    are (..., 3, 3); the result is (..., k, 3, 3) [1/s].
+    """
+    a = np.asarray(a, dtype=float)
+    e = np.asarray(directions, dtype=float)
+    d_, w = kinematics(velocity_gradient)
+    left = np.einsum("...ij,cjk->...cik", w + phi * d_, e)
+    right = np.einsum("cij,...jk->...cik", e, w - phi * d_)
+    ed = np.einsum("cij,...ij->...c", e, d_)[..., None, None]
+    scale = (2.0 * phi * double_dot(a, d_)
+             + np.asarray(psi) * np.sqrt(temperature) / diameter)[..., None, None, None]
+    return left - right - 2.0 * phi * ed * a[..., None, :, :] - scale * e
+
+
 def alignment(a):
     """Alignment S, director u and its angle theta [deg] of A (..., 3, 3).
 

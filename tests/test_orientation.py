@@ -8,6 +8,7 @@ from granular_fv.orientation import (
     alignment_parameter_fit,
     check_orientation,
     orientation_rate,
+    orientation_rate_jacobian,
     relaxation_parameter_fit,
 )
 from granular_fv.tensors import pack_orientation, simple_shear_gradient, unpack_orientation
@@ -58,6 +59,27 @@ def test_rate_is_traceless_and_symmetric():
     rate = orientation_rate(a, l, 0.3, 1e-3, 0.6, 0.2)
     assert np.allclose(np.trace(rate, axis1=1, axis2=2), 0.0, atol=1e-12)
     assert np.allclose(rate, np.swapaxes(rate, 1, 2), atol=1e-12)
+
+
+def test_jacobian_is_exact_derivative():
+    """J(E) against central differences of Eq. 10 (exact: the rate is quadratic in A)
+    and the quadratic remainder R(A + E) - R(A) - J(E) = -2 phi (E:D) E."""
+    rng = np.random.default_rng(5)
+    a = random_orientation(rng)
+    l = rng.normal(size=(len(a), 3, 3))
+    temp = rng.uniform(0.1, 1.0, len(a))
+    e = rng.normal(size=(4, 3, 3))
+    e = e + np.swapaxes(e, 1, 2)
+    phi, psi, d = 0.6, 0.3, 1e-2
+    jac = orientation_rate_jacobian(a, l, temp, d, phi, psi, e)
+    assert jac.shape == (len(a), 4, 3, 3)
+    rate = lambda x: orientation_rate(x, l[:, None], temp[:, None], d, phi, psi)  # noqa: E731
+    central = 0.5 * (rate(a[:, None] + e) - rate(a[:, None] - e))
+    assert np.max(np.abs(jac - central)) < 1e-11 * np.max(np.abs(central))
+    dd = 0.5 * (l + np.swapaxes(l, 1, 2))
+    quad = -2 * phi * np.einsum("cij,nij->nc", e, dd)[..., None, None] * e
+    remainder = rate(a[:, None] + e) - rate(a[:, None]) - jac
+    assert np.max(np.abs(remainder - quad)) < 1e-11 * np.max(np.abs(quad))
 
 
 def test_affine_rod_limit():
