@@ -3,12 +3,13 @@
 1. Wall time from the initial state to steady state for ``cases/shear_cell.toml``
    (Johnson-Jackson walls) and ``cases/shear_cell_adiabatic.toml`` at 200 cells,
    without snapshot output.
-2. Cost of one nonlinear sweep (coefficient assembly in NumPy + FiPy matrix
-   build + solve) against one bare sparse LU solve (scipy ``splu``) of the same
-   assembled matrix, at 200 cells.
+2. Cost of one nonlinear sweep (coefficient evaluation in NumPy + matrix build
+   + FiPy's LU solve with refinement) against one bare sparse LU solve (scipy
+   ``splu``, default options) of the same assembled matrix, from 100 to 3200
+   cells with the block assembly and at 200 cells with FiPy's generic terms.
 3. Cost per sweep and per step from 100 to 3200 cells.
 
-Run:  python bench/bench_shear_cell.py      (about 3 minutes on 2 cores)
+Run:  python bench/bench_shear_cell.py      (about 2 minutes on 2 cores)
 Writes bench/results/shear_cell.json.
 """
 
@@ -55,9 +56,10 @@ def time_to_steady(case_name: str, ny: int = 200) -> dict:
             "ms_per_sweep": 1e3 * wall / max(sweeps, 1)}
 
 
-def sweep_costs(ny: int) -> dict:
-    """Assembly, FiPy sweep and bare LU solve times for one sweep at ny cells [ms]."""
-    case = load_case(ROOT / "cases" / "shear_cell.toml", {"grid.ny": ny})
+def sweep_costs(ny: int, assembly: str = "block") -> dict:
+    """Assembly, matrix build, FiPy sweep and bare LU solve times for one sweep [ms]."""
+    case = load_case(ROOT / "cases" / "shear_cell.toml",
+                     {"grid.ny": ny, "solver.assembly": assembly})
     sim = simulation_from_case(case, quiet=True)
     e = sim.engine
     e.q.updateOld()
@@ -65,6 +67,9 @@ def sweep_costs(ny: int) -> dict:
 
     def assemble():
         e.assemble(q0, dt, dt)
+
+    def build():
+        e.equation._prepareLinearSystem(var=e.q, solver=e.solver, boundaryConditions=(), dt=dt)
 
     def sweep():
         e.assemble(q0, dt, dt)
@@ -80,13 +85,14 @@ def sweep_costs(ny: int) -> dict:
     def bare_solve():
         splu(matrix).solve(rhs)
 
-    repeats = 5 if ny <= 800 else 2
+    repeats = 20 if ny <= 800 else 5
     t_assemble = best_of(assemble, repeats)
+    t_build = best_of(build, repeats)
     t_sweep = best_of(sweep, repeats)
     t_solve = best_of(bare_solve, repeats)
-    return {"ny": ny, "unknowns": int(matrix.shape[0]), "nnz": int(matrix.nnz),
-            "assemble_ms": 1e3 * t_assemble, "sweep_ms": 1e3 * t_sweep,
-            "fipy_build_and_solve_ms": 1e3 * (t_sweep - t_assemble),
+    return {"ny": ny, "assembly": assembly, "unknowns": int(matrix.shape[0]),
+            "nnz": int(matrix.nnz), "assemble_ms": 1e3 * t_assemble,
+            "matrix_build_ms": 1e3 * t_build, "sweep_ms": 1e3 * t_sweep,
             "bare_splu_ms": 1e3 * t_solve, "sweep_over_solve": t_sweep / t_solve}
 
 
@@ -112,11 +118,13 @@ def main() -> None:
               f"({r['rejected']} rejected), {r['sweeps']} sweeps, {r['wall_s']:.2f} s wall, "
               f"{r['ms_per_sweep']:.1f} ms/sweep")
     out["sweep_costs"] = [sweep_costs(ny) for ny in (100, 200, 400, 800, 1600, 3200)]
-    print(f"{'cells':>6s} {'unknowns':>9s} {'assemble':>9s} {'sweep':>9s} {'bare LU':>9s} "
-          f"{'sweep/LU':>9s}   [ms]")
+    out["sweep_costs"].append(sweep_costs(200, "terms"))
+    print(f"{'cells':>6s} {'assembly':>9s} {'unknowns':>9s} {'assemble':>9s} {'build':>9s} "
+          f"{'sweep':>9s} {'bare LU':>9s} {'sweep/LU':>9s}   [ms]")
     for r in out["sweep_costs"]:
-        print(f"{r['ny']:6d} {r['unknowns']:9d} {r['assemble_ms']:9.2f} {r['sweep_ms']:9.2f} "
-              f"{r['bare_splu_ms']:9.2f} {r['sweep_over_solve']:9.1f}")
+        print(f"{r['ny']:6d} {r['assembly']:>9s} {r['unknowns']:9d} {r['assemble_ms']:9.2f} "
+              f"{r['matrix_build_ms']:9.2f} {r['sweep_ms']:9.2f} {r['bare_splu_ms']:9.2f} "
+              f"{r['sweep_over_solve']:9.2f}")
     out["step_cost"] = [step_cost(ny) for ny in (100, 200, 400, 800, 1600, 3200)]
     for r in out["step_cost"]:
         print(f"ny={r['ny']:5d}: {r['ms_per_step']:8.1f} ms/step, "

@@ -597,7 +597,7 @@ class Engine:
         the small transient term V/dt, and its round-off accumulates (2.7e-12 over
         a 200-cell run with 100 s steps).  The mean is therefore set to
         ``mean(nu_old) + dt mean(source)``.  The relative shift applied is kept in
-        ``max_mass_correction`` (tests assert it is round-off, < 1e-11).
+        ``max_mass_correction`` (tests assert it is round-off, < 1e-9).
         """
         g = self.geometry
         target = self.q.old.value[NU].sum()

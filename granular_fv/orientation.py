@@ -101,9 +101,9 @@ def orientation_rate_jacobian(a, velocity_gradient, temperature, diameter, phi, 
     a = np.asarray(a, dtype=float)
     e = np.asarray(directions, dtype=float)
     d_, w = kinematics(velocity_gradient)
-    left = np.einsum("...ij,cjk->...cik", w + phi * d_, e)
-    right = np.einsum("cij,...jk->...cik", e, w - phi * d_)
-    ed = np.einsum("cij,...ij->...c", e, d_)[..., None, None]
+    left = (w + phi * d_)[..., None, :, :] @ e
+    right = e @ (w - phi * d_)[..., None, :, :]
+    ed = (d_.reshape(d_.shape[:-2] + (9,)) @ e.reshape(-1, 9).T)[..., None, None]
     scale = (2.0 * phi * double_dot(a, d_)
              + np.asarray(psi) * np.sqrt(temperature) / diameter)[..., None, None, None]
     return left - right - 2.0 * phi * ed * a[..., None, :, :] - scale * e

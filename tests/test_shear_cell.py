@@ -19,6 +19,10 @@ from granular_fv.simulation import simulation_from_case
 from granular_fv.tensors import unpack_orientation
 
 SMALL = {"grid.ny": 40, "output.progress": 0.0}
+#: Largest relative shift of mean(nu) the exact-mass step may apply: at 100 s steps the mean
+#: mode of nu is conditioned like (O(1) smoothing entries)/(V/dt) ~ 1e6, so LU round-off
+#: reaches ~1e-10; a real flux error shifts the mean by many orders of magnitude more.
+MASS_ROUND_OFF = 1e-9
 
 
 def homogeneous_reference(case):
@@ -66,7 +70,7 @@ def test_johnson_jackson_cell(tmp_path):
     # round-off (a real flux error would show up here as a large correction)
     mass = ds["nu"].sum("y").values
     assert np.max(np.abs(mass / mass[0] - 1)) < 1e-12
-    assert result.final["max_mass_correction"] < 1e-11
+    assert result.final["max_mass_correction"] < MASS_ROUND_OFF
     final = ds.isel(time=-1)
     u_half = 0.5 * case.flow.wall_speed
     v_wall = float(final["vx"][-1])
@@ -165,7 +169,7 @@ def test_bundled_cells_at_full_resolution(tmp_path, name):
     assert_admissible(ds)
     mass = ds["nu"].sum("y").values
     assert np.max(np.abs(mass / mass[0] - 1)) < 1e-12
-    assert result.final["max_mass_correction"] < 1e-11  # only round-off is projected out
+    assert result.final["max_mass_correction"] < MASS_ROUND_OFF  # only round-off is removed
     final = ds.isel(time=-1)
     if name == "shear_cell_adiabatic":
         ref = homogeneous_reference(case)
