@@ -29,6 +29,28 @@ def test_space_order_is_two():
     assert np.all(l1[-1] < 3e-4)  # and the errors are small, not merely shrinking
 
 
+def test_fine_grid_orders():
+    """Asymptotic orders on 640 -> 1280 -> 2560 cells: L1 second order for all nine fields,
+    max norm second order for v and T.  The max-norm errors of nu and A sit in a wall cell
+    and are first order (docs/numerics.md, "Verification"); asserted so that a change either
+    way is noticed."""
+    grids = (640, 1280, 2560)
+    errs = [steady_errors(n) for n in grids]
+    l1 = np.array([e.mean(axis=1) for e in errs])
+    linf = np.array([e.max(axis=1) for e in errs])
+    order_l1 = np.log2(l1[:-1] / l1[1:])
+    order_linf = np.log2(linf[:-1] / linf[1:])
+    assert np.all((order_l1 > 1.9) & (order_l1 < 2.3)), order_l1
+    velocity_temperature = [FIELDS.index(n) for n in ("vx", "vy", "T")]
+    assert np.all(order_linf[:, velocity_temperature] > 1.85), order_linf
+    first_order = [FIELDS.index(n) for n in ("nu", "Axx", "Ayy", "Axy", "Axz", "Ayz")]
+    assert np.all((order_linf[:, first_order] > 0.85) & (order_linf[:, first_order] < 1.3)), \
+        order_linf
+    for e in errs:  # where the max-norm error of nu and A sits: a wall cell
+        for row in first_order:
+            assert np.argmax(e[row]) in (0, e.shape[1] - 1)
+
+
 def test_time_order_is_one():
     state = ManufacturedState(amplitude=0.3, omega=50.0)
     t_end, n = 0.04, 40

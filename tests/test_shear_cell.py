@@ -157,7 +157,6 @@ def test_initial_state_outside_range_is_reported(tmp_path):
     assert "nu" in res.stderr
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name", ["shear_cell_adiabatic", "shear_cell"])
 def test_bundled_cells_at_full_resolution(tmp_path, name):
     """The bundled cases as shipped (200 cells) reach steady state; the adiabatic one is the

@@ -285,3 +285,18 @@ def test_bundled_shear_cell_study_parses():
                                                                  1.0}
     assert spec["overrides"]["grid.ny"] == 100
     assert spec["overrides"]["walls.velocity"] == "johnson_jackson"
+
+
+@pytest.mark.slow
+def test_bundled_shear_cell_study(tmp_path):
+    """cases/study_shear_cell.toml end to end (30 Johnson-Jackson cells, 2 workers): every
+    point steady, and at every nu more wall friction (larger specularity) carries more
+    stress into the layer and heats it more, while denser layers are cooler."""
+    table = run_study(CASES / "study_shear_cell.toml", tmp_path / "study", workers=2,
+                      progress=0)
+    assert len(table) == 30 and (table["status"] == "steady").all()
+    for _, rows in table.groupby("flow.nu"):
+        rows = rows.sort_values("walls.specularity")
+        assert np.all(np.diff(rows["tau_star"]) > 0) and np.all(np.diff(rows["Tstar"]) > 0)
+    for _, rows in table.groupby("walls.specularity"):
+        assert np.all(np.diff(rows.sort_values("flow.nu")["Tstar"]) < 0)
