@@ -95,7 +95,8 @@ class TemperatureSection:
 
     mode: str = key("balance", choices=("balance", "prescribed"), doc="energy balance or fixed")
     tstar: float | None = key(None, low=0.0, low_open=True,
-                              doc="T/(d gamma_dot)^2 held in prescribed mode")
+                              doc="T/(d gamma_dot)^2 held in prescribed mode (shear cell: "
+                                  "at the nominal U/H)")
     initial_tstar: float = key(1.0, low=0.0, low_open=True,
                                doc="initial T/(d gamma_dot)^2 (balance mode)")
 
@@ -390,9 +391,6 @@ def _cross_checks(c: Case) -> None:
     if c.temperature.mode == "prescribed" and c.temperature.tstar is None:
         raise CaseError(f"{src}: key temperature.tstar is required when temperature.mode = "
                         f"\"prescribed\" (a number in (0, inf))")
-    if c.temperature.mode == "prescribed" and c.kind != "homogeneous_shear":
-        raise CaseError(f"{src}: key temperature.mode = \"prescribed\": only for case.kind = "
-                        f"\"homogeneous_shear\" (allowed here: \"balance\")")
     if c.material.restitution == 1.0 and c.temperature.mode == "balance" \
             and c.kind == "homogeneous_shear" and c.run.method == "steady":
         raise CaseError(f"{src}: key material.restitution = 1.0: a steady sheared state needs "

@@ -43,6 +43,7 @@ Conventions: :mod:`granular_fv.tensors`.  Boundary closures:
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -145,7 +146,8 @@ class Engine:
     def __init__(self, material: Material, orientation: OrientationParameters, ny: int,
                  height: float, walls: tuple[WallCondition, WallCondition],
                  gravity=(0.0, 0.0), sweep: SweepSettings = SweepSettings(),
-                 source: Callable[[float, np.ndarray], np.ndarray] | None = None):
+                 source: Callable[[float, np.ndarray], np.ndarray] | None = None,
+                 prescribed_temperature: float | None = None):
         self.material = material
         self.orientation = orientation
         self.geometry = Geometry1D(ny, height)
@@ -153,6 +155,12 @@ class Engine:
         self.gravity = np.asarray(gravity, dtype=float)
         self.sweep_settings = sweep
         self.source = source  # extra volumetric source (9, n) at time t, y (manufactured tests)
+        # temperature.mode = "prescribed": T is held at this value [m^2/s^2] instead of
+        # following the energy balance; wall energy conditions then do not apply
+        self.prescribed_temperature = prescribed_temperature
+        if prescribed_temperature is not None:
+            walls = tuple(dataclasses.replace(w, temperature="adiabatic") for w in walls)
+            self.walls = walls
         self.phi = float(orientation.alignment(material.aspect_ratio))
         # magnitudes for finite-difference steps: nu, v, T
         self._scale_hint = np.ones(NF)
@@ -509,6 +517,11 @@ class Engine:
 
         if self.source is not None:
             src += self.source(t_new, g.y)
+        if self.prescribed_temperature is not None:  # the energy row becomes T = T_p
+            trans[TEMP] = 0.0
+            diff[TEMP] = conv[TEMP] = src_m[TEMP] = 0.0
+            src_m[TEMP, TEMP] = -1.0
+            src[TEMP] = self.prescribed_temperature
 
         self._set_coefficients(trans, diff, conv, src_m, src)
         return {"face_state": qf, "viscous": k_face, "grad": grad,

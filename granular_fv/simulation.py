@@ -212,7 +212,15 @@ def engine_from_case(case: Case) -> Engine:
     return Engine(case.material_model(), case.orientation_model(), case.grid.ny,
                   case.grid.height, walls_from_case(case), gravity,
                   SweepSettings(case.solver.sweep_tol, case.solver.max_sweeps,
-                                assembly=case.solver.assembly))
+                                assembly=case.solver.assembly),
+                  prescribed_temperature=prescribed_temperature(case))
+
+
+def prescribed_temperature(case: Case) -> float | None:
+    """T = T* (d gamma_dot)^2 at the nominal shear rate in prescribed mode, else None."""
+    if case.temperature.mode != "prescribed":
+        return None
+    return case.temperature.tstar * (case.material.diameter * case.shear_rate()) ** 2
 
 
 def initial_state(case: Case, engine: Engine) -> np.ndarray:
@@ -226,6 +234,8 @@ def initial_state(case: Case, engine: Engine) -> np.ndarray:
     q[VY] = 0.0
     t_scale = (case.material.diameter * case.shear_rate()) ** 2
     q[TEMP] = case.temperature.initial_tstar * t_scale * (1 - eps * wave)
+    if case.temperature.mode == "prescribed":
+        q[TEMP] = prescribed_temperature(case)
     q[A_ROWS] = case.initial_orientation()[:, None]
     q[DPDY] = engine.cell_pressure_gradient(q)
     return q
@@ -236,7 +246,9 @@ def field_scales(case: Case) -> np.ndarray:
     s = np.ones(len(ENGINE_FIELDS))
     s[NU] = case.flow.nu
     s[VX] = s[VY] = case.flow.wall_speed
-    s[TEMP] = case.temperature.initial_tstar * (case.material.diameter * case.shear_rate()) ** 2
+    tstar = (case.temperature.tstar if case.temperature.mode == "prescribed"
+             else case.temperature.initial_tstar)
+    s[TEMP] = tstar * (case.material.diameter * case.shear_rate()) ** 2
     s[DPDY] = pressure(case.flow.nu, s[TEMP], case.material_model()) / case.grid.height
     return s
 

@@ -59,6 +59,36 @@ def test_adiabatic_no_slip_cell_is_homogeneous(tmp_path, r_g, nu):
     assert ds.sizes["time"] > 3 and float(ds["T"][0].std()) > 0  # started non-uniform
 
 
+@pytest.mark.parametrize("walls", ["adiabatic_no_slip", "johnson_jackson"])
+def test_prescribed_temperature_cell(tmp_path, walls):
+    """temperature.mode = "prescribed": T stays at T* (d U/H)^2 everywhere; with adiabatic
+    no-slip walls the cell is the homogeneous prescribed-T state (S, theta, tau, p)."""
+    name = "shear_cell_adiabatic" if walls == "adiabatic_no_slip" else "shear_cell"
+    case = load_case(CASES / f"{name}.toml", {**SMALL, "temperature.mode": "prescribed",
+                                              "temperature.tstar": 0.8})
+    result = run(case, tmp_path / "cell.h5")
+    assert result.status == "steady"
+    ds = open_snapshots(tmp_path / "cell.h5")
+    assert_admissible(ds)
+    t_p = 0.8 * (case.material.diameter * case.shear_rate()) ** 2
+    assert np.max(np.abs(ds["T"].values / t_p - 1)) < 1e-14
+    mass = ds["nu"].sum("y").values
+    assert np.max(np.abs(mass / mass[0] - 1)) < 1e-12
+    final = ds.isel(time=-1)
+    if walls == "adiabatic_no_slip":
+        ref = homogeneous_reference(case)
+        assert abs(ref["Tstar"] - 0.8) < 1e-14
+        for field in ("S", "theta", "tau", "p"):
+            got = final[field].values
+            assert np.max(np.abs(got / ref[field] - 1)) < 1e-6, (field, got, ref[field])
+    else:  # the walls still slip; the shear stress is still uniform across the gap
+        assert 0.0 < 1 - float(final["vx"][-1]) / (0.5 * case.flow.wall_speed) < 0.9
+        sim = simulation_from_case(case)
+        tau = sim.engine.face_shear_stress(np.array([final[n].values
+                                                      for n in FIELDS + ("dpdy",)]))
+        assert np.max(np.abs(tau / tau.mean() - 1)) < 1e-7
+
+
 def test_johnson_jackson_cell(tmp_path):
     case = load_case(CASES / "shear_cell.toml", SMALL)
     out = tmp_path / "jj.h5"
