@@ -40,6 +40,8 @@ class WallCondition:
     temperature: str = "adiabatic"  # "adiabatic", "fixed" or "johnson_jackson"
     wall_temperature: float = 1e-4  # T at a fixed-T wall [m^2/s^2]
     wall_restitution: float = 0.9  # Johnson-Jackson e_w, [0, 1]
+    orientation: str = "zero_flux"  # A with orientational diffusion: "zero_flux" or "fixed"
+    wall_orientation: tuple = (1 / 3, 1 / 3, 0.0, 0.0, 0.0)  # A at a "fixed" wall (5 comps)
 
 
 @dataclass

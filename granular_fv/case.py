@@ -87,6 +87,9 @@ class OrientationSection:
     initial: list | str = key("isotropic",
                               doc='"isotropic", [Axx, Ayy, Axy, Axz, Ayz] or a 3x3 table '
                                   '(tr A = 1, A >= 0)')
+    diffusivity: float = key(0.0, low=0.0, unit="m^2/s",
+                             doc="orientational diffusion D_A in Eq. 10 (optional extension; "
+                                 "0: off)")
 
 
 @dataclass(frozen=True)
@@ -99,6 +102,8 @@ class TemperatureSection:
                                   "at the nominal U/H)")
     initial_tstar: float = key(1.0, low=0.0, low_open=True,
                                doc="initial T/(d gamma_dot)^2 (balance mode)")
+    density_gradient_flux: bool = key(False, doc="add the heat flux -rho_p d f5 T^(3/2) grad nu "
+                                                 "(Garzo-Dufty; optional, off by default)")
 
 
 @dataclass(frozen=True)
@@ -137,6 +142,11 @@ class WallsSection:
     wall_temperature: float = key(1e-4, low=0.0, low_open=True, unit="m^2/s^2",
                                   doc="T at the wall when temperature = \"fixed\"")
     wall_restitution: float = key(0.9, low=0.0, high=1.0, doc="Johnson-Jackson e_w")
+    orientation: str = key("zero_flux", choices=("zero_flux", "fixed"),
+                           doc="A at the walls, with orientation.diffusivity > 0")
+    wall_orientation: list | str = key("isotropic",
+                                       doc='A at the walls when orientation = "fixed": '
+                                           '"isotropic", 5 components or a 3x3 table')
 
 
 @dataclass(frozen=True)
@@ -248,10 +258,11 @@ class Case:
 
     def initial_orientation(self) -> np.ndarray:
         """Initial A as five components."""
-        if self.orientation.initial == "isotropic":
-            return ISOTROPIC.copy()
-        arr = np.array(self.orientation.initial, dtype=float)
-        return pack_orientation(arr) if arr.shape == (3, 3) else arr
+        return _orientation_components(self.orientation.initial)
+
+    def wall_orientation(self) -> np.ndarray:
+        """A at fixed-orientation walls as five components."""
+        return _orientation_components(self.walls.wall_orientation)
 
     def shear_rate(self) -> float:
         """The imposed (homogeneous) or nominal (U/H, shear cell) shear rate [1/s]."""
@@ -383,6 +394,27 @@ def _orientation_problem(init: list) -> str | None:
     return check_orientation(arr, tol=1e-12)
 
 
+def _orientation_components(value) -> np.ndarray:
+    """Five components of an orientation key ("isotropic", 5 components or 3x3)."""
+    if value == "isotropic":
+        return ISOTROPIC.copy()
+    arr = np.array(value, dtype=float)
+    return pack_orientation(arr) if arr.shape == (3, 3) else arr
+
+
+def _check_orientation_key(src: str, name: str, value) -> None:
+    if isinstance(value, list):
+        why = _orientation_problem(value)
+        if why:
+            raise CaseError(f"{src}: key {name} = {value!r}: {why}; must be "
+                            f"\"isotropic\", [Axx, Ayy, Axy, Axz, Ayz] (A_zz = 1 - A_xx - A_yy) "
+                            f"or a symmetric 3x3 table, with tr A = 1 and A positive "
+                            f"semi-definite")
+    elif value != "isotropic":
+        raise CaseError(f"{src}: key {name} = {value!r}: must be \"isotropic\", "
+                        f"[Axx, Ayy, Axy, Axz, Ayz] or a 3x3 table")
+
+
 def _cross_checks(c: Case) -> None:
     src = c.source
     if c.flow.nu >= c.material.nu_c:
@@ -395,17 +427,9 @@ def _cross_checks(c: Case) -> None:
             and c.kind == "homogeneous_shear" and c.run.method == "steady":
         raise CaseError(f"{src}: key material.restitution = 1.0: a steady sheared state needs "
                         f"dissipation, must be in (0, 1) with run.method = \"steady\"")
-    init = c.orientation.initial
-    if isinstance(init, list):
-        why = _orientation_problem(init)
-        if why:
-            raise CaseError(f"{src}: key orientation.initial = {init!r}: {why}; must be "
-                            f"\"isotropic\", [Axx, Ayy, Axy, Axz, Ayz] (A_zz = 1 - A_xx - A_yy) "
-                            f"or a symmetric 3x3 table, with tr A = 1 and A positive "
-                            f"semi-definite")
-    elif init != "isotropic":
-        raise CaseError(f"{src}: key orientation.initial = {init!r}: must be \"isotropic\", "
-                        f"[Axx, Ayy, Axy, Axz, Ayz] or a 3x3 table")
+    for name, value in (("orientation.initial", c.orientation.initial),
+                        ("walls.wall_orientation", c.walls.wall_orientation)):
+        _check_orientation_key(src, name, value)
     if c.grid.nx != 1:
         raise CaseError(f"{src}: key grid.nx = {c.grid.nx}: 2D cases are not available yet, "
                         f"must be 1")

@@ -168,6 +168,13 @@ def conductivity(nu, temperature, material: Material):
     return _transport_scale(temperature, m) * conductivity_factor(nu, m.restitution, m.nu_c)
 
 
+def density_gradient_heat_coefficient(nu, temperature, material: Material):
+    """mu = rho_p d f5 T^(3/2) of the optional heat flux ``-mu grad nu`` [kg m/s^3]."""
+    m = material
+    return (m.density * m.diameter * temperature**1.5
+            * density_heat_flux_factor(nu, m.restitution, m.nu_c))
+
+
 def collisional_dissipation(nu, temperature, material: Material):
     """Rate of collisional dissipation Gamma per unit volume [W/m^3]."""
     return (

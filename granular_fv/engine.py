@@ -147,7 +147,8 @@ class Engine:
                  height: float, walls: tuple[WallCondition, WallCondition],
                  gravity=(0.0, 0.0), sweep: SweepSettings = SweepSettings(),
                  source: Callable[[float, np.ndarray], np.ndarray] | None = None,
-                 prescribed_temperature: float | None = None):
+                 prescribed_temperature: float | None = None,
+                 orientation_diffusivity: float = 0.0, density_gradient_flux: bool = False):
         self.material = material
         self.orientation = orientation
         self.geometry = Geometry1D(ny, height)
@@ -158,6 +159,9 @@ class Engine:
         # temperature.mode = "prescribed": T is held at this value [m^2/s^2] instead of
         # following the energy balance; wall energy conditions then do not apply
         self.prescribed_temperature = prescribed_temperature
+        # optional extensions (SPEC 3.1, 3.3): D_A of Eq. 10, the -mu grad nu heat flux
+        self.orientation_diffusivity = float(orientation_diffusivity)
+        self.density_gradient_flux = bool(density_gradient_flux)
         if prescribed_temperature is not None:
             walls = tuple(dataclasses.replace(w, temperature="adiabatic") for w in walls)
             self.walls = walls
@@ -228,6 +232,9 @@ class Engine:
             return wall.wall_velocity
         if row == TEMP and wall.temperature == "fixed":
             return wall.wall_temperature
+        if (A_ROWS.start <= row < A_ROWS.stop and self.orientation_diffusivity > 0.0
+                and wall.orientation == "fixed"):
+            return wall.wall_orientation[row - A_ROWS.start]
         return None
 
     # -- state ----------------------------------------------------------------
@@ -418,7 +425,7 @@ class Engine:
             for i, row in enumerate(VELOCITY_ROWS):
                 self._flux_coupling(conv, src, row, col, dsigma[i], q0, interior)
                 for side, (face, cell) in enumerate(((0, 0), (nf - 1, n - 1))):
-                    if col == TEMP and self.wall_value(TEMP, side) is not None:
+                    if self.wall_value(col, side) is not None:  # K_wall uses the wall value
                         continue
                     inflow = np.dot(dk[i, :, face], wall_dv[side]) / g.dy
                     self._local_coupling(src_m, src, row, col, inflow, q0, cell)
@@ -445,6 +452,14 @@ class Engine:
                   TEMP: kappa_f / (2.0 * temp_f)}  # kappa scales with T^(1/2)
         for col in (NU, TEMP):
             self._flux_coupling(conv, src, TEMP, col, -dkappa[col] * dtemp_f, q0, interior)
+        if self.density_gradient_flux:  # q_y = -kappa dT/dy - mu dnu/dy, mu = rho d f5 T^1.5
+            mu_pm = closures.density_gradient_heat_coefficient(
+                nu_f + np.array([0.0, H_NU, -H_NU])[:, None], temp_f, m)
+            diff[TEMP, NU] += mu_pm[0]
+            dnu_f = g.face_difference(nu)
+            dmu = {NU: (mu_pm[1] - mu_pm[2]) / (2.0 * H_NU), TEMP: 1.5 * mu_pm[0] / temp_f}
+            for col in (NU, TEMP):
+                self._flux_coupling(conv, src, TEMP, col, -dmu[col] * dnu_f, q0, interior)
         a_cell = unpack_orientation(a5.T)
         d_cell = 0.5 * (grad + np.swapaxes(grad, -1, -2))
         # -sigma:D at q0, at nu -/+ H_NU and at dv_k/dy -/+ 1, as one batch
@@ -478,6 +493,7 @@ class Engine:
         rate, jac, rate_slopes = self._orientation_linearisation(a5, grad, temp, psi)
         for i in range(5):
             row = A_ROWS.start + i
+            diff[row, row] += self.orientation_diffusivity  # optional D_A (all faces)
             conv[row, row] += vy_f * interior
             src_m[row, row] += g.divergence(vy_f * interior)
             src_m[A_ROWS.start:A_ROWS.stop, row] += jac[:, i]
@@ -639,9 +655,10 @@ class Engine:
     def _wall_closures(self, wall_q):
         """Johnson-Jackson closures for the wall-cell states wall_q (NF, 2, ...)."""
         face_q = wall_q.copy()  # the wall faces carry the wall cells' state ...
-        for side in (0, 1):  # ... except Dirichlet temperatures
-            if self.wall_value(TEMP, side) is not None:
-                face_q[TEMP, side] = self.wall_value(TEMP, side)
+        for side in (0, 1):  # ... except Dirichlet data (T, A)
+            for row in (TEMP,) + tuple(range(A_ROWS.start, A_ROWS.stop)):
+                if self.wall_value(row, side) is not None:
+                    face_q[row, side] = self.wall_value(row, side)
         k_wall = self.viscous_coefficients(face_q[NU], face_q[TEMP], face_q[A_ROWS])
         return wall_closures(self.walls, wall_q, k_wall[0, 0], self.geometry.dy, self.material)
 

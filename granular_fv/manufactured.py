@@ -44,6 +44,7 @@ class ManufacturedState:
     vy0: float = 0.02  # amplitude of v_y [m/s]
     amplitude: float = 0.0  # relative amplitude of the time modulation
     omega: float = 50.0  # [1/s]
+    nu_wall_gradient: bool = True  # False: d nu/dy = 0 on the walls (for the -mu grad nu flux)
 
     def _modulation(self, t):
         return 1.0 + self.amplitude * np.sin(self.omega * t)
@@ -59,9 +60,10 @@ class ManufacturedState:
         mod, rate = self._modulation(t), self._modulation_rate(t)
         u, t0 = self.wall_speed, self.temperature0
         # (value, d/dy) of the constant part, and of the modulated part (vanishes on walls)
+        nu_var = ((0.02 * self.nu0 * s2, 0.04 * self.nu0 * k * c2) if self.nu_wall_gradient
+                  else (0.02 * self.nu0 * (1 - c2), 0.04 * self.nu0 * k * s2))
         parts = [
-            ((self.nu0 * (1 + 0.06 * c), -self.nu0 * 0.06 * k * s), (0.02 * self.nu0 * s2,
-                                                                      0.04 * self.nu0 * k * c2)),
+            ((self.nu0 * (1 + 0.06 * c), -self.nu0 * 0.06 * k * s), nu_var),
             ((u * (y / h - 0.5), u / h + 0 * y), (0.1 * u * s2, 0.2 * u * k * c2)),
             ((0 * y, 0 * y), (self.vy0 * s, self.vy0 * k * c)),
             ((t0 * (1 + 0.3 * c), -0.3 * t0 * k * s), (0.1 * t0 * s, 0.1 * t0 * k * c)),
@@ -81,15 +83,18 @@ class ManufacturedSource:
     """Volumetric source that makes q* an exact solution of the continuous equations."""
 
     def __init__(self, state: ManufacturedState, material: Material,
-                 orientation: OrientationParameters, gravity=(0.0, 0.0)):
+                 orientation: OrientationParameters, gravity=(0.0, 0.0),
+                 orientation_diffusivity: float = 0.0, density_gradient_flux: bool = False):
         self.state = state
         self.material = material
         self.orientation = orientation
         self.gravity = np.asarray(gravity, float)
         self.phi = float(orientation.alignment(material.aspect_ratio))
+        self.orientation_diffusivity = orientation_diffusivity
+        self.density_gradient_flux = density_gradient_flux
 
     def _flux(self, y, t):
-        """(sigma_xy, sigma_yy, kappa dT/dy) at points y."""
+        """(sigma_xy, sigma_yy, kappa dT/dy [+ mu dnu/dy], D_A dA/dy (5)) at points y."""
         m = self.material
         q, dq, _ = self.state.fields(y, t)
         a = unpack_orientation(q[A_ROWS].T)
@@ -100,7 +105,10 @@ class ManufacturedSource:
                        closures.shear_viscosity(q[NU], q[TEMP], m),
                        closures.bulk_viscosity(q[NU], q[TEMP], m), m.alpha)
         heat = closures.conductivity(q[NU], q[TEMP], m) * dq[TEMP]
-        return np.array([sigma[:, 0, 1], sigma[:, 1, 1], heat])
+        if self.density_gradient_flux:
+            heat = heat + closures.density_gradient_heat_coefficient(q[NU], q[TEMP], m) * dq[NU]
+        return np.concatenate([[sigma[:, 0, 1], sigma[:, 1, 1], heat],
+                               self.orientation_diffusivity * dq[A_ROWS]])
 
     def __call__(self, t, y):
         m, rho = self.material, self.material.density
@@ -129,7 +137,7 @@ class ManufacturedSource:
         s[TEMP] = (1.5 * rho * nu * (dqt[TEMP] + vy * dq[TEMP]) - dflux[2]
                    - stress_working(sigma, d)
                    + closures.collisional_dissipation(nu, temp, m))
-        s[A_ROWS] = dqt[A_ROWS] + vy * dq[A_ROWS] - rate
+        s[A_ROWS] = dqt[A_ROWS] + vy * dq[A_ROWS] - rate - dflux[3:]
         s[DPDY] = 0.0
         return s
 
@@ -143,17 +151,26 @@ VERIFICATION_ORIENTATION = OrientationParameters()
 SCALES = np.array([0.45, 2.0, 2.0, 0.01, 1.0, 1.0, 1.0, 1.0, 1.0, 1e5])
 
 
-def verification_engine(n: int, state: ManufacturedState):
-    """Engine with no-slip, fixed-T walls carrying the manufactured wall data."""
+def verification_engine(n: int, state: ManufacturedState, source_extensions=None,
+                        **extensions):
+    """Engine with no-slip, fixed-T walls carrying the manufactured wall data.
+
+    ``extensions``: ``orientation_diffusivity`` (then A is fixed at the walls
+    too) and ``density_gradient_flux``, passed to the engine and (unless
+    ``source_extensions`` is given) to the source.
+    """
     from granular_fv.boundaries import WallCondition
     from granular_fv.engine import Engine, SweepSettings
 
     q_wall = state.fields(np.array([0.0, state.height]), 0.0)[0]
-    walls = tuple(WallCondition("no_slip", q_wall[VX, i], 0.5, "fixed", q_wall[TEMP, i], 0.9)
-                  for i in (0, 1))
-    source = ManufacturedSource(state, VERIFICATION_MATERIAL, VERIFICATION_ORIENTATION)
+    walls = tuple(WallCondition("no_slip", q_wall[VX, i], 0.5, "fixed", q_wall[TEMP, i], 0.9,
+                                "fixed", tuple(q_wall[A_ROWS, i])) for i in (0, 1))
+    source = ManufacturedSource(state, VERIFICATION_MATERIAL, VERIFICATION_ORIENTATION,
+                                **(extensions if source_extensions is None
+                                   else source_extensions))
     engine = Engine(VERIFICATION_MATERIAL, VERIFICATION_ORIENTATION, n, state.height, walls,
-                    source=source, sweep=SweepSettings(tolerance=1e-11, max_sweeps=30))
+                    source=source, sweep=SweepSettings(tolerance=1e-11, max_sweeps=30),
+                    **extensions)
     q = np.zeros((NF, n))
     q[:DPDY] = state.fields(engine.geometry.y, 0.0)[0]
     q[DPDY] = engine.cell_pressure_gradient(q)
@@ -161,11 +178,12 @@ def verification_engine(n: int, state: ManufacturedState):
     return engine
 
 
-def steady_errors(n: int, state: ManufacturedState = ManufacturedState()):
+def steady_errors(n: int, state: ManufacturedState = ManufacturedState(),
+                  source_extensions=None, **extensions):
     """Scaled errors |q - q*| / scale (9, n) of the steady manufactured problem."""
     from granular_fv.simulation import Schedule, Simulation
 
-    engine = verification_engine(n, state)
+    engine = verification_engine(n, state, source_extensions, **extensions)
     schedule = Schedule(t_end=1e4, dt=1e-3, dt_max=1e3, output_every=1e9, steady_tol=1e-13,
                         time_scale=0.01, max_wall_time=600.0, max_steps=5000,
                         progress_interval=0.0)

@@ -201,8 +201,10 @@ class Simulation:
 def walls_from_case(case: Case) -> tuple[WallCondition, WallCondition]:
     w = case.walls
     u = case.flow.wall_speed
+    a_wall = tuple(float(v) for v in case.wall_orientation())
     return tuple(WallCondition(w.velocity, sign * 0.5 * u, w.specularity, w.temperature,
-                               w.wall_temperature, w.wall_restitution) for sign in (-1.0, 1.0))
+                               w.wall_temperature, w.wall_restitution, w.orientation, a_wall)
+                 for sign in (-1.0, 1.0))
 
 
 def engine_from_case(case: Case) -> Engine:
@@ -213,7 +215,9 @@ def engine_from_case(case: Case) -> Engine:
                   case.grid.height, walls_from_case(case), gravity,
                   SweepSettings(case.solver.sweep_tol, case.solver.max_sweeps,
                                 assembly=case.solver.assembly),
-                  prescribed_temperature=prescribed_temperature(case))
+                  prescribed_temperature=prescribed_temperature(case),
+                  orientation_diffusivity=case.orientation.diffusivity,
+                  density_gradient_flux=case.temperature.density_gradient_flux)
 
 
 def prescribed_temperature(case: Case) -> float | None:

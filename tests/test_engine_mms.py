@@ -60,3 +60,29 @@ def test_time_order_is_one():
                      for dt in dts])
     order = np.log2(errs[:-1] / errs[1:])
     assert np.all(order[:, PRIMARY] > 0.85) and np.all(order[:, PRIMARY] < 1.3), order
+
+
+EXTENSIONS = {"orientation_diffusivity": 2e-3, "density_gradient_flux": True}
+
+
+def test_optional_extensions_second_order():
+    """Orientational diffusion D_A (walls with fixed A) and the -mu grad nu heat flux on:
+    second order in L1 for all nine fields, and A now second order in the max norm too."""
+    state = ManufacturedState(nu_wall_gradient=False)  # the mu grad nu flux vanishes on walls
+    # each term matters: an engine without it misses the manufactured solution by far
+    # more than the discretisation error
+    exact = steady_errors(160, state, **EXTENSIONS)
+    for name, off in (("orientation_diffusivity", 0.0), ("density_gradient_flux", False)):
+        missing = steady_errors(160, state, source_extensions=EXTENSIONS,
+                                **(EXTENSIONS | {name: off}))
+        assert missing.max() > 10 * exact.max(), (name, missing.max(), exact.max())
+    grids = (80, 160, 320)
+    errs = [steady_errors(n, state, **EXTENSIONS) for n in grids]
+    l1 = np.array([e.mean(axis=1) for e in errs])
+    linf = np.array([e.max(axis=1) for e in errs])
+    order_l1 = np.log2(l1[:-1] / l1[1:])
+    order_linf = np.log2(linf[:-1] / linf[1:])
+    assert np.all(order_l1 > 1.85), order_l1
+    second = [FIELDS.index(n) for n in ("vx", "vy", "Axx", "Ayy", "Axy", "Axz", "Ayz")]
+    assert np.all(order_linf[:, second] > 1.85), order_linf
+    assert np.all(l1[-1] < 1e-4)
