@@ -372,6 +372,10 @@ class Engine:
         batch, steps = self._wall_batch(q0)
         wall_batch = self._wall_closures(batch)
         wall = wall_batch.select(0)
+        k = WALL_NEWTON_COLUMNS.index(VX)  # d v_w / d v_P at Johnson-Jackson walls
+        self._slip_slope = np.nan_to_num(
+            (wall_batch.slip_face_velocity[:, 2 * k + 1] - wall_batch.slip_face_velocity[:, 2 * k + 2])
+            / (2.0 * steps[k]))
         qf = self.face_state(q0, slip=wall.slip_face_velocity)
         nu_f, vy_f, temp_f = qf[NU], qf[VY], qf[TEMP]
         k_face = self.viscous_coefficients(nu_f, temp_f, qf[A_ROWS])
@@ -487,7 +491,7 @@ class Engine:
         # unit central difference gives d(-sigma:D)/d(dv_k/dy) exactly
         for k, row in enumerate(VELOCITY_ROWS):
             slope = 0.5 * (working[3 + 2 * k] - working[4 + 2 * k])
-            self._gradient_coupling(conv, src_m, src, TEMP, row, slope, q0, interior)
+            self._gradient_coupling(conv, diff, src_m, src, TEMP, row, slope, q0, interior)
 
         # -- orientation (Eq. 10) -----------------------------------------------------
         rate, jac, rate_slopes = self._orientation_linearisation(a5, grad, temp, psi)
@@ -511,7 +515,8 @@ class Engine:
             self._local_coupling(src_m, src, row, NU, d_rate_d_nu[i], q0)
         for col, d_rate in zip(VELOCITY_ROWS, rate_slopes):
             for i in range(5):
-                self._gradient_coupling(conv, src_m, src, A_ROWS.start + i, col, d_rate[i], q0,
+                self._gradient_coupling(conv, diff, src_m, src, A_ROWS.start + i, col,
+                                        d_rate[i], q0,
                                         interior)
 
         # -- Newton in nu of the inertia rho nu dq/dt -----------------------------------
@@ -603,20 +608,59 @@ class Engine:
         conv[row, col] += c
         src[row] += g.divergence(c * g.face_average(q0[col]))
 
-    def _gradient_coupling(self, conv, src_m, src, row, col, slope, q0, interior):
+    def _gradient_coupling(self, conv, diff, src_m, src, row, col, slope, q0, interior):
         """Make ``slope * d q_col/dy`` in equation ``row`` implicit, keeping its value.
 
         Written as ``d(slope q)/dy - q d slope/dy`` (a central convection term
         and a cell source, zero flux on the walls), minus the same operator at
         q0 as an explicit source: a converged sweep is unchanged, only the
-        coupling is now in the matrix (deferred correction).
+        coupling is now in the matrix (deferred correction).  In the two wall
+        cells that form differs from the derivative of the one-sided wall
+        gradient (:meth:`velocity_gradient`); the difference is added there
+        (in the wall cell and for its neighbour), so the Jacobian is exact.
         """
-        g = self.geometry
+        g, n = self.geometry, self.geometry.n
         slope_f = g.face_average(slope) * interior
         div_slope = g.divergence(slope_f)
         conv[row, col] -= slope_f
         src_m[row, col] -= div_slope
         src[row] -= g.divergence(slope_f * g.face_average(q0[col])) - q0[col] * div_slope
+        if n < 3 or col not in VELOCITY_ROWS:
+            return
+        for side, (cell, nb, face, sign) in enumerate(((0, 1, 1, 1.0), (n - 1, n - 2, n - 1, -1.0))):
+            d_own, d_nb = self._wall_gradient_weights(col, side)
+            generic = sign * slope_f[face] / (2.0 * g.dy)  # of the form above: -/+ for P/N
+            own = slope[cell] * d_own + generic
+            neighbour = slope[cell] * d_nb - generic
+            self._local_coupling(src_m, src, row, col, own, q0, cell)
+            # right-hand side += neighbour (q_N - q0_N): an implicit one-sided coupling
+            self._neighbour_coupling(conv, diff, src_m, row, col, cell, nb, -neighbour)
+            src[row, cell] -= neighbour * q0[col, nb]
+
+    def _wall_gradient_weights(self, row, side):
+        """d(dv/dy at the wall cell)/d(v at the wall cell, v at its neighbour), per
+        :meth:`velocity_gradient` (bottom side 0, top side 1)."""
+        sign, dy = (1.0, -1.0)[side], self.geometry.dy
+        if row == VX and self.walls[side].velocity == "free_slip":
+            return -sign / (2.0 * dy), sign / (2.0 * dy)
+        # (-4 v_w + 3 v_P + v_N)/(3 dy); at a Johnson-Jackson wall v_w follows v_P
+        slip = self._slip_slope[side] if row == VX else 0.0
+        return sign * (3.0 - 4.0 * slip) / (3.0 * dy), sign / (3.0 * dy)
+
+    def _neighbour_coupling(self, conv, diff, src_m, row, col, cell, next_cell, gamma):
+        """Add ``gamma * q_col`` of the adjacent cell ``next_cell`` to the left-hand side of
+        ``row`` in ``cell`` only (per unit volume, implicit).
+
+        Built from flux terms on the face between the two cells: a central
+        convection coefficient beta and a diffusion coefficient -gamma dy^2/2
+        (beta = +/- gamma dy) give ``gamma q_N`` in ``cell`` and ``-gamma q_N``
+        in ``next_cell``, which a cell source there cancels.
+        """
+        dy = self.geometry.dy
+        face = max(cell, next_cell)  # face k lies between cells k-1 and k
+        conv[row, col, face] += gamma * dy * (1.0 if next_cell > cell else -1.0)
+        diff[row, col, face] -= 0.5 * gamma * dy * dy
+        src_m[row, col, next_cell] -= gamma
 
     def _restore_total_mass(self, q1: np.ndarray, dt: float, t_new: float) -> None:
         """Set the mean of nu from the exact conservation law (uniform cells).
