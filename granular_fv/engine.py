@@ -466,31 +466,43 @@ class Engine:
                 self._flux_coupling(conv, src, TEMP, col, -dmu[col] * dnu_f, q0, interior)
         a_cell = unpack_orientation(a5.T)
         d_cell = 0.5 * (grad + np.swapaxes(grad, -1, -2))
-        # -sigma:D at q0, at nu -/+ H_NU and at dv_k/dy -/+ 1, as one batch
+        # -sigma:D and its Newton slopes from one batch of four stress evaluations:
+        # sigma is linear in (p, eta, lambda) and affine in D (sigma = p I + S(D)), so
+        # -sigma:D = p w_p + eta w_eta + lambda w_lambda at any nu, and its derivative
+        # along a unit velocity gradient L_k (D_k = sym L_k) is -sigma(D):D_k - S(D_k):D
         pm = np.array([0.0, H_NU, -H_NU])[:, None]
-        units = np.zeros((4,) + grad.shape)
+        p_pm = closures.pressure(nu + pm, temp, m)
+        eta_pm = closures.shear_viscosity(nu + pm, temp, m)
+        lam_pm = closures.bulk_viscosity(nu + pm, temp, m)
+        d_units = np.zeros((len(VELOCITY_ROWS), 1, 3, 3))
         for k, row in enumerate(VELOCITY_ROWS):
-            units[2 * k:2 * k + 2, :, VELOCITY_AXIS[row], GRADIENT_AXIS] = [[1.0], [-1.0]]
-        working = self._working(np.concatenate([nu + pm, np.repeat(nu[None], 4, axis=0)]), temp,
-                                a_cell, np.concatenate([np.repeat(grad[None], 3, axis=0),
-                                                        grad + units]))
-        production = working[0]
+            d_units[k, 0, VELOCITY_AXIS[row], GRADIENT_AXIS] += 0.5
+            d_units[k, 0, GRADIENT_AXIS, VELOCITY_AXIS[row]] += 0.5
+        zero, one = np.zeros_like(nu), np.ones_like(nu)
+        sigma = stress(np.concatenate([d_cell[None], d_cell[None],
+                                       np.broadcast_to(d_units, (2,) + d_cell.shape)]),
+                       a_cell, np.array([p_pm[0], zero, zero, zero]),
+                       np.array([eta_pm[0], one, eta_pm[0], eta_pm[0]]),
+                       np.array([lam_pm[0], zero, lam_pm[0], lam_pm[0]]), m.alpha)
+        production = stress_working(sigma[0], d_cell)
+        tr_d = np.trace(d_cell, axis1=-2, axis2=-1)
+        working_pm = (-p_pm * tr_d + eta_pm * stress_working(sigma[1], d_cell)
+                      + lam_pm * tr_d**2)
         dissipation_pm = closures.collisional_dissipation(nu + pm, temp, m)
         dissipation = dissipation_pm[0]
         # Newton in T: the pressure working -p tr D is linear in T, the viscous
         # working scales with T^(1/2) and Gamma with T^(3/2)
-        pressure_working = -p * np.trace(d_cell, axis1=-2, axis2=-1)
+        pressure_working = -p * tr_d
         viscous_working = production - pressure_working
         src[TEMP] += 0.5 * viscous_working + 0.5 * dissipation
         src_m[TEMP, TEMP] += (pressure_working + 0.5 * viscous_working
                               - 1.5 * dissipation) / temp
         # Newton in nu of the local energy sources (g0 is steep in dense flow)
-        net = working[1:3] - dissipation_pm[1:3]
+        net = working_pm[1:3] - dissipation_pm[1:3]
         self._local_coupling(src_m, src, TEMP, NU, (net[0] - net[1]) / (2 * H_NU), q0)
-        # Newton in the velocity gradients: -sigma:D is quadratic in L, so a
-        # unit central difference gives d(-sigma:D)/d(dv_k/dy) exactly
+        # Newton in the velocity gradients
         for k, row in enumerate(VELOCITY_ROWS):
-            slope = 0.5 * (working[3 + 2 * k] - working[4 + 2 * k])
+            slope = (stress_working(sigma[0], d_units[k]) + stress_working(sigma[2 + k], d_cell))
             self._gradient_coupling(conv, diff, src_m, src, TEMP, row, slope, q0, interior)
 
         # -- orientation (Eq. 10) -----------------------------------------------------
@@ -514,10 +526,7 @@ class Engine:
             self._local_coupling(src_m, src, row, TEMP, d_rate_d_temp[i], q0)
             self._local_coupling(src_m, src, row, NU, d_rate_d_nu[i], q0)
         for col, d_rate in zip(VELOCITY_ROWS, rate_slopes):
-            for i in range(5):
-                self._gradient_coupling(conv, diff, src_m, src, A_ROWS.start + i, col,
-                                        d_rate[i], q0,
-                                        interior)
+            self._gradient_coupling(conv, diff, src_m, src, A_ROWS, col, d_rate, q0, interior)
 
         # -- Newton in nu of the inertia rho nu dq/dt -----------------------------------
         if dt is not None:
@@ -548,15 +557,6 @@ class Engine:
         return {"face_state": qf, "viscous": k_face, "grad": grad,
                 "production": production, "dissipation": dissipation, "wall": wall,
                 "mass_flux": mass_flux_f / rho}
-
-    def _working(self, nu, temp, a_cell, grad):
-        """-sigma:D at cells for velocity gradients grad (..., n, 3, 3) and nu (..., n)."""
-        m = self.material
-        d = 0.5 * (grad + np.swapaxes(grad, -1, -2))
-        sigma = stress(d, a_cell, closures.pressure(nu, temp, m),
-                       closures.shear_viscosity(nu, temp, m),
-                       closures.bulk_viscosity(nu, temp, m), m.alpha)
-        return stress_working(sigma, d)
 
     def _pressure_gradient(self, conv, src_m, src, row, q0, pf, dpf, interior):
         """Add +dp/dy (p = rho_p pf(nu) T) to the left-hand side of ``row``.
@@ -609,7 +609,7 @@ class Engine:
         src[row] += g.divergence(c * g.face_average(q0[col]))
 
     def _gradient_coupling(self, conv, diff, src_m, src, row, col, slope, q0, interior):
-        """Make ``slope * d q_col/dy`` in equation ``row`` implicit, keeping its value.
+        """Make ``slope * d q_col/dy`` in equation(s) ``row`` implicit, keeping its value.
 
         Written as ``d(slope q)/dy - q d slope/dy`` (a central convection term
         and a cell source, zero flux on the walls), minus the same operator at
@@ -618,6 +618,7 @@ class Engine:
         cells that form differs from the derivative of the one-sided wall
         gradient (:meth:`velocity_gradient`); the difference is added there
         (in the wall cell and for its neighbour), so the Jacobian is exact.
+        ``row`` is one row (slope (n,)) or a slice of rows (slope (rows, n)).
         """
         g, n = self.geometry, self.geometry.n
         slope_f = g.face_average(slope) * interior
@@ -629,9 +630,9 @@ class Engine:
             return
         for side, (cell, nb, face, sign) in enumerate(((0, 1, 1, 1.0), (n - 1, n - 2, n - 1, -1.0))):
             d_own, d_nb = self._wall_gradient_weights(col, side)
-            generic = sign * slope_f[face] / (2.0 * g.dy)  # of the form above: -/+ for P/N
-            own = slope[cell] * d_own + generic
-            neighbour = slope[cell] * d_nb - generic
+            generic = sign * slope_f[..., face] / (2.0 * g.dy)  # of the form above: -/+ for P/N
+            own = slope[..., cell] * d_own + generic
+            neighbour = slope[..., cell] * d_nb - generic
             self._local_coupling(src_m, src, row, col, own, q0, cell)
             # right-hand side += neighbour (q_N - q0_N): an implicit one-sided coupling
             self._neighbour_coupling(conv, diff, src_m, row, col, cell, nb, -neighbour)
