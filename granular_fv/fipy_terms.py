@@ -1,6 +1,9 @@
 """FiPy building blocks for one coupled system of N fields in a vector CellVariable.
 
-Two FiPy 4.0.3 behaviours are corrected here (see docs/numerics.md):
+:class:`BlockFiniteVolumeTerm` is the whole system as one term, assembled block
+by block (the engine's default).  The other terms express the same system with
+FiPy's generic terms, the reference it is tested against; two FiPy 4.0.3
+behaviours are corrected in them (see docs/numerics.md):
 
 * ``ImplicitSourceTerm`` with an (N, N) coefficient puts into the matrix only
   the entries whose sign strengthens the diagonal and lags the others.  The
@@ -22,6 +25,7 @@ os.environ.setdefault("FIPY_SOLVERS", "scipy")
 import fipy  # noqa: E402
 import numpy as np  # noqa: E402
 import scipy.sparse  # noqa: E402
+from fipy.matrices.scipyMatrix import _ScipyMeshMatrix  # noqa: E402
 from fipy.terms.nonDiffusionTerm import _NonDiffusionTerm  # noqa: E402
 
 
@@ -85,6 +89,9 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
     """
 
     def __init__(self, mesh, n_fields: int, dirichlet_mask=None, dirichlet_value=None):
+        if fipy.solvers.solver_suite != "scipy":
+            raise RuntimeError("BlockFiniteVolumeTerm builds SciPy matrices: set "
+                               f"FIPY_SOLVERS=scipy (now {fipy.solvers.solver_suite!r})")
         super().__init__(coeff=1.0)
         self.mesh = mesh
         self.n_fields = nfld = n_fields
@@ -104,7 +111,7 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
         rows = np.concatenate([p, q])
         cols = np.concatenate([np.arange(nf), np.arange(nf)])
         self._incidence = scipy.sparse.csr_matrix((np.ones(2 * nf), (rows, cols)),
-                                              shape=(cells, nf))
+                                                  shape=(cells, nf))
         self._signed_incidence = scipy.sparse.csr_matrix(
             (np.concatenate([np.ones(nf), -np.ones(nf)]), (rows, cols)), shape=(cells, nf))
         # COO pattern of every block, by group (cell blocks, then the (P, Q) and (Q, P)
@@ -142,6 +149,7 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
 
         The matrix is compressed-column (what SuperLU factorises) without
         stored zeros; unknown k*cells + P is field k in cell P, as in FiPy.
+        ``dt = None`` drops the transient term (a steady sweep).
         """
         nfld, interior = self.n_fields, self._interior
         vol = self._volume
@@ -152,11 +160,12 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
         diff = self.diffusion * (self._area / self._distance)
         ci, di = 0.5 * conv[..., interior], diff[..., interior]
         # cell blocks: m V/dt - V R, plus each face's share for its two cells
+        inertia = self.transient * (vol * (0.0 if dt is None else 1.0 / dt))
         diag = -self.source_matrix * vol
         idx = np.arange(nfld)
-        diag[idx, idx] += self.transient * (vol / dt)
+        diag[idx, idx] += inertia
         diag += self._face_to_cells(ci, di)
-        rhs = self.transient * (vol / dt) * old + self.source * vol
+        rhs = inertia * old + self.source * vol
         # value constraints: flux K (q_b - q_P) / d through the exterior faces
         ext = ~interior
         dext = diff[..., ext] * self._dirichlet_mask[None, :, ext]
@@ -200,8 +209,7 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
 
     def _buildMatrix(self, var, SparseMatrix, boundaryConditions=(), dt=None,
                      transientGeomCoeff=None, diffusionGeomCoeff=None):
-        from fipy.matrices.scipyMatrix import _ScipyMeshMatrix
-
+        """FiPy's hook: the system for ``var`` (FiPy's matrix class is not needed)."""
         matrix, rhs = self.linear_system(np.asarray(var.old.value), dt)
         return var, _ScipyMeshMatrix(mesh=self.mesh, numberOfVariables=self.n_fields,
                                      numberOfEquations=self.n_fields, matrix=matrix), rhs

@@ -92,6 +92,11 @@ def test_random_system_matches_fipy_terms(mesh):
     matrix, rhs = term.linear_system(old, dt)
     assert abs(matrix - ref_matrix).max() < 1e-13 * abs(ref_matrix).max()
     assert np.max(np.abs(rhs - ref_rhs)) < 1e-13 * np.max(np.abs(ref_rhs))
+    # dt = None: the steady system, without the transient term
+    steady, steady_rhs = term.linear_system(old, None)
+    inertia = (coeffs["transient"] * np.asarray(mesh.cellVolumes) / dt).ravel()
+    assert abs(matrix - steady - scipy.sparse.diags(inertia)).max() < 1e-13 * abs(matrix).max()
+    assert np.allclose(rhs - steady_rhs, inertia * old.ravel(), rtol=1e-13, atol=0)
     # and the term solves like any FiPy term
     term.sweep(var=var, dt=dt, solver=linear_solver())
     assert np.max(np.abs(ref_matrix @ var.value.ravel() - ref_rhs)) < 1e-10
