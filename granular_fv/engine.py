@@ -205,7 +205,7 @@ class Engine:
         self._c = fipy.FaceVariable(mesh=mesh, elementshape=(1, NF, NF), value=0.0)
         self._r = fipy.CellVariable(mesh=mesh, elementshape=(NF, NF), value=0.0)
         self._s = fipy.CellVariable(mesh=mesh, elementshape=(NF,), value=0.0)
-        for row, face in zip(*np.nonzero(mask)):
+        for row, face in zip(*np.nonzero(mask), strict=True):
             where = np.zeros_like(mask)
             where[row, face] = True
             self.q.constrain(value[row, face], where=where)
@@ -373,9 +373,9 @@ class Engine:
         wall_batch = self._wall_closures(batch)
         wall = wall_batch.select(0)
         k = WALL_NEWTON_COLUMNS.index(VX)  # d v_w / d v_P at Johnson-Jackson walls
-        self._slip_slope = np.nan_to_num(
-            (wall_batch.slip_face_velocity[:, 2 * k + 1] - wall_batch.slip_face_velocity[:, 2 * k + 2])
-            / (2.0 * steps[k]))
+        slip = wall_batch.slip_face_velocity
+        self._slip_slope = np.nan_to_num((slip[:, 2 * k + 1] - slip[:, 2 * k + 2])
+                                         / (2.0 * steps[k]))
         qf = self.face_state(q0, slip=wall.slip_face_velocity)
         nu_f, vy_f, temp_f = qf[NU], qf[VY], qf[TEMP]
         k_face = self.viscous_coefficients(nu_f, temp_f, qf[A_ROWS])
@@ -525,7 +525,7 @@ class Engine:
             row = A_ROWS.start + i
             self._local_coupling(src_m, src, row, TEMP, d_rate_d_temp[i], q0)
             self._local_coupling(src_m, src, row, NU, d_rate_d_nu[i], q0)
-        for col, d_rate in zip(VELOCITY_ROWS, rate_slopes):
+        for col, d_rate in zip(VELOCITY_ROWS, rate_slopes, strict=True):
             self._gradient_coupling(conv, diff, src_m, src, A_ROWS, col, d_rate, q0, interior)
 
         # -- Newton in nu of the inertia rho nu dq/dt -----------------------------------
@@ -628,7 +628,8 @@ class Engine:
         src[row] -= g.divergence(slope_f * g.face_average(q0[col])) - q0[col] * div_slope
         if n < 3 or col not in VELOCITY_ROWS:
             return
-        for side, (cell, nb, face, sign) in enumerate(((0, 1, 1, 1.0), (n - 1, n - 2, n - 1, -1.0))):
+        walls = ((0, 1, 1, 1.0), (n - 1, n - 2, n - 1, -1.0))  # cell, neighbour, face, sign
+        for side, (cell, nb, face, sign) in enumerate(walls):
             d_own, d_nb = self._wall_gradient_weights(col, side)
             generic = sign * slope_f[..., face] / (2.0 * g.dy)  # of the form above: -/+ for P/N
             own = slope[..., cell] * d_own + generic

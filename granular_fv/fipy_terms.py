@@ -38,7 +38,7 @@ class FullyImplicitSourceTerm(fipy.ImplicitSourceTerm):
 
 
 class CoupledCentralConvectionTerm(fipy.CentralDifferenceConvectionTerm):
-    """Central convection ``div(c_ij var_j)`` with the constraint RHS summed over 
+    """Central convection ``div(c_ij var_j)`` with the constraint RHS summed over
     FiPy 4.0.3 supports a coupled (vector-variable) convection coefficient in
     1D only: for dim > 1 it broadcasts the face projections against the wrong
     axes.  :class:`BlockFiniteVolumeTerm` has no such limit.
@@ -177,7 +177,7 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
         groups = (diag.reshape(nn, -1), (ci - di).reshape(nn, -1), (-ci - di).reshape(nn, -1))
         active = tuple(np.any(g, axis=1) for g in groups)
         order, rows, bounds = self._pattern(active)
-        data = np.concatenate([g[a].ravel() for g, a in zip(groups, active)])[order]
+        data = np.concatenate([g[a].ravel() for g, a in zip(groups, active, strict=True)])[order]
         kept = np.flatnonzero(data)  # zeros are not stored, as in FiPy's own build
         matrix = scipy.sparse.csc_matrix((data[kept], rows[kept], np.searchsorted(kept, bounds)),
                                          shape=(self._size, self._size))
@@ -192,8 +192,9 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
         """
         key = b"".join(a.tobytes() for a in active)
         if key not in self._patterns:
-            row = np.concatenate([r[a].ravel() for r, a in zip(self._group_rows, active)])
-            col = np.concatenate([c[a].ravel() for c, a in zip(self._group_cols, active)])
+            groups = list(zip(self._group_rows, self._group_cols, active, strict=True))
+            row = np.concatenate([r[a].ravel() for r, _, a in groups])
+            col = np.concatenate([c[a].ravel() for _, c, a in groups])
             order = np.lexsort((row, col))
             self._patterns[key] = (order, row[order],
                                    np.searchsorted(col[order], np.arange(self._size + 1)))

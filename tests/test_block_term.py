@@ -12,7 +12,6 @@ import pytest
 import scipy.sparse
 
 from granular_fv import load_case
-from granular_fv.fields import NF
 from granular_fv.fipy_terms import (
     BlockFiniteVolumeTerm,
     CoupledCentralConvectionTerm,
@@ -47,7 +46,7 @@ def random_system(mesh, nfld, rng):
 
 
 def generic_equation(mesh, var, coeffs, mask, value):
-    for row, face in zip(*np.nonzero(mask)):
+    for row, face in zip(*np.nonzero(mask), strict=True):
         where = np.zeros_like(mask)
         where[row, face] = True
         var.constrain(value[row, face], where=where)
