@@ -79,10 +79,12 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
     coefficient arrays, in vectorised NumPy, instead of term by term through
     FiPy's generic operator variables.  It works on any orthogonal FiPy mesh:
     the geometry comes from the mesh's face-cell connectivity, face areas,
-    normals and cell distances.  Value constraints (Dirichlet data) are given
-    once, as a mask and values on the faces, and enter the diffusion part as
-    FiPy's constraints do; convection coefficients must vanish on exterior
-    faces (no advective flux through a wall).
+    normals and cell distances; x-periodic meshes (``PeriodicGrid2DLeftRight``)
+    work as they are.  Value constraints (Dirichlet data) are given once, as a
+    mask and values on the wall faces, and enter the diffusion part as FiPy's
+    constraints do (on a periodic mesh the boundary faces across the periodic
+    direction stay flagged exterior in FiPy but take no data); convection
+    coefficients must vanish on exterior faces (no advective flux through a wall).
 
     The matrix equals FiPy's own build to round-off
     (``tests/test_block_term.py``).

@@ -39,8 +39,13 @@ def random_system(mesh, nfld, rng):
                   convection=conv,
                   source_matrix=rng.normal(size=(nfld, nfld, cells)),
                   source=rng.normal(size=(nfld, cells)))
+    # Dirichlet data on walls only: the x-boundary faces of an x-periodic mesh are
+    # flagged exterior but carry the periodic connection
+    walls = exterior
+    if isinstance(mesh, fipy.PeriodicGrid2DLeftRight):
+        walls = np.asarray(mesh.facesTop | mesh.facesBottom, bool)
     mask = np.zeros((nfld, faces), bool)
-    mask[:, exterior] = rng.uniform(size=(nfld, int(exterior.sum()))) < 0.5
+    mask[:, walls] = rng.uniform(size=(nfld, int(walls.sum()))) < 0.5
     value = rng.normal(size=(nfld, faces)) * mask
     return coeffs, mask, value
 
@@ -75,8 +80,9 @@ def scalar_convection_blocks(mesh, conv, dt):
 
 
 @pytest.mark.parametrize("mesh", [fipy.Grid1D(nx=7, dx=0.3),
-                                  fipy.Grid2D(nx=4, ny=3, dx=0.5, dy=0.2)],
-                         ids=["grid1d", "grid2d"])
+                                  fipy.Grid2D(nx=4, ny=3, dx=0.5, dy=0.2),
+                                  fipy.PeriodicGrid2DLeftRight(nx=4, ny=3, dx=0.5, dy=0.2)],
+                         ids=["grid1d", "grid2d", "grid2d_periodic_x"])
 def test_random_system_matches_fipy_terms(mesh):
     rng = np.random.default_rng(7)
     nfld, dt = 4, 0.01
