@@ -717,10 +717,13 @@ class Engine:
             grad[0], grad[-1] = (p[1] - p[0]) / g.dy, (p[-1] - p[-2]) / g.dy
         return grad
 
-    def face_shear_stress(self, q: np.ndarray) -> np.ndarray:
-        """tau = -sigma_xy at every face (n+1) as the discrete x-momentum flux."""
+    def face_shear_stress(self, q: np.ndarray, op: dict | None = None) -> np.ndarray:
+        """tau = -sigma_xy at every face (n+1) as the discrete x-momentum flux.
+
+        ``op`` is :meth:`assemble`'s result at q (computed when not given).
+        """
         g = self.geometry
-        op = self.assemble(q, 0.0)
+        op = self.assemble(q, 0.0) if op is None else op
         qf, k = op["face_state"], op["viscous"]
         dvx = np.empty(g.n + 1)
         dvy = np.empty(g.n + 1)
@@ -734,6 +737,34 @@ class Engine:
             if self.walls[side].velocity != "no_slip":
                 tau[face] = op["wall"].traction[side]
         return tau
+
+    def wall_diagnostics(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """What the walls see, each (2,) for (bottom, top).
+
+        ``slip_velocity`` v_x - U_w on the wall face [m/s]; ``shear_stress``
+        tau on the wall face, the discrete x-momentum flux [Pa];
+        ``temperature`` T on the wall face [m^2/s^2]; ``energy_flux`` the flux
+        of fluctuation energy from the wall into the flow [W/m^2] (0 at
+        adiabatic walls, the Johnson-Jackson flux, or the conduction through
+        the half cell at fixed-T walls).
+        """
+        g, m = self.geometry, self.material
+        op = self.assemble(q, 0.0)
+        qf = op["face_state"]
+        faces, cells = (0, g.n), (0, g.n - 1)
+        out = {"slip_velocity": np.array([qf[VX, f] - w.wall_velocity
+                                          for f, w in zip(faces, self.walls, strict=True)]),
+               "shear_stress": self.face_shear_stress(q, op)[list(faces)],
+               "temperature": qf[TEMP, list(faces)],
+               "energy_flux": np.zeros(2)}
+        for side, (face, cell) in enumerate(zip(faces, cells, strict=True)):
+            wall = self.walls[side]
+            if wall.temperature == "johnson_jackson":
+                out["energy_flux"][side] = op["wall"].energy(q[:, [0, -1]])[side] * g.dy
+            elif wall.temperature == "fixed":
+                kappa = closures.conductivity(qf[NU, face], qf[TEMP, face], m)
+                out["energy_flux"][side] = kappa * (qf[TEMP, face] - q[TEMP, cell]) / (0.5 * g.dy)
+        return out
 
     # -- one implicit step --------------------------------------------------------
 

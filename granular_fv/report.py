@@ -36,4 +36,11 @@ def info_text(path) -> str:
             v = np.asarray(last[name])
             lines.append(f"  {name:15s} {v.min(): .6g} / {v.mean(): .6g} / {v.max(): .6g} "
                          f"[{last[name].attrs.get('units', '')}]")
+    walls = [name for name in last.data_vars if name.startswith("wall_")]
+    if walls:
+        lines.append("walls (bottom / top):")
+        for name in walls:
+            v = np.asarray(last[name])
+            lines.append(f"  {name[5:]:15s} {v[0]: .6g} / {v[1]: .6g} "
+                         f"[{last[name].attrs.get('units', '')}]")
     return "\n".join(lines)

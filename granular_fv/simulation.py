@@ -36,7 +36,7 @@ from granular_fv.errors import DivergenceError
 from granular_fv.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX, VY
 from granular_fv.progress import Progress
 from granular_fv.run import RunResult, check_state
-from granular_fv.snapshots import SnapshotWriter, read_last
+from granular_fv.snapshots import WALL_FIELDS, WALLS, SnapshotWriter, read_last
 
 log = logging.getLogger(__name__)
 
@@ -100,7 +100,8 @@ class Simulation:
             log.warning("t = %.6g s: stress working -sigma:D < 0 in %d cells (y = %.4g .. "
                         "%.4g m), min %.3g W/m^3", self.time, int(negative.sum()), y.min(),
                         y.max(), float(fields["production"].min()))
-        self.writer.write(self.time, self.step, self.dt, fields)
+        self.writer.write(self.time, self.step, self.dt, fields,
+                          self.engine.wall_diagnostics(self.engine.state))
 
     # -- loop ----------------------------------------------------------------
 
@@ -269,6 +270,12 @@ def simulation_from_case(case: Case, writer: SnapshotWriter | None = None,
     return sim
 
 
+def wall_outputs(walls: dict) -> dict[str, float]:
+    """Scalar outputs ``wall_<name>_<bottom|top>`` of Engine.wall_diagnostics."""
+    return {f"wall_{name}_{side}": float(values[k])
+            for name, values in walls.items() for k, side in enumerate(WALLS)}
+
+
 def run_engine_case(case: Case, path: Path, restart: bool = False,
                     quiet: bool = False) -> RunResult:
     """Run a shear-cell case to ``path`` (appending to it on restart)."""
@@ -278,13 +285,14 @@ def run_engine_case(case: Case, path: Path, restart: bool = False,
         last = read_last(path)
         sim.engine.set_state(np.array([last["fields"][name] for name in ENGINE_FIELDS]))
         sim.time, sim.step, sim.dt = last["time"], last["step"], last["dt_next"]
-        writer = SnapshotWriter(path, None, grid, append=True)
+        writer = SnapshotWriter(path, None, grid, append=True, walls=WALL_FIELDS)
     else:
-        writer = SnapshotWriter(path, case.to_json(), grid)
+        writer = SnapshotWriter(path, case.to_json(), grid, walls=WALL_FIELDS)
     sim.writer = writer
     with writer:
         status = sim.run(write_initial=not restart)
         final = {k: float(np.mean(v)) for k, v in sim.fields().items()}
+        final.update(wall_outputs(sim.engine.wall_diagnostics(sim.engine.state)))
     final["rate"] = sim.rate
     final["max_mass_correction"] = sim.engine.max_mass_correction
     return RunResult(path, status, sim.time, sim.step, final)

@@ -6,6 +6,7 @@ Layout::
     /grid/x, /grid/y  cell-centre coordinates [m] (absent axes omitted)
     /time (nt,) [s]   /step (nt,)   /dt_next (nt,) [s] (the step size the run would take next)
     /fields/<name>    (nt,) 0D, (nt, ny) 1D, (nt, ny, nx) 2D; attrs units, long_name
+    /walls/<name>     (nt, 2) at the (bottom, top) walls of cases with walls; attrs as above
 
 Files are written in HDF5 single-writer/multiple-reader (SWMR) mode and
 flushed after every snapshot: another process can read a file while the run
@@ -66,6 +67,17 @@ DERIVED_FIELDS = (
 )
 
 
+#: Quantities at the two walls (bottom y = 0, top y = H), written by cases with walls.
+WALL_FIELDS = (
+    FieldSpec("slip_velocity", "m/s", "v_x - U_w on the wall face"),
+    FieldSpec("shear_stress", "Pa", "tau = -sigma_xy on the wall face (x-momentum flux)"),
+    FieldSpec("temperature", "m^2/s^2", "granular temperature on the wall face"),
+    FieldSpec("energy_flux", "W/m^2", "flux of fluctuation energy from the wall into the flow"),
+)
+#: The walls, in storage order.
+WALLS = ("bottom", "top")
+
+
 def _version() -> str:
     from granular_fv import __version__
 
@@ -77,9 +89,10 @@ class SnapshotWriter:
 
     def __init__(self, path, case_json: str, grid: Mapping[str, np.ndarray],
                  fields=STATE_FIELDS + DERIVED_FIELDS, append: bool = False,
-                 extra_attrs: Mapping | None = None):
+                 extra_attrs: Mapping | None = None, walls=()):
         self.path = Path(path)
         self.specs = tuple(fields)
+        self.wall_specs = tuple(walls)
         if append:
             self.file = _open_for_append(self.path)
         else:
@@ -112,16 +125,29 @@ class SnapshotWriter:
                                    dtype="f8", chunks=(max(1, 4096 // max(1, int(np.prod(shape))))
                                                        ,) + shape)
             ds.attrs.update(units=spec.units, long_name=spec.long_name)
+        if self.wall_specs:
+            wg = f.create_group("walls")
+            wg.attrs["walls"] = list(WALLS)
+            for spec in self.wall_specs:
+                ds = wg.create_dataset(spec.name, shape=(0, len(WALLS)),
+                                       maxshape=(None, len(WALLS)), dtype="f8",
+                                       chunks=(256, len(WALLS)))
+                ds.attrs.update(units=spec.units, long_name=spec.long_name)
 
-    def write(self, time: float, step: int, dt_next: float, fields: Mapping[str, np.ndarray]):
-        """Append one snapshot and flush it to disk."""
+    def write(self, time: float, step: int, dt_next: float, fields: Mapping[str, np.ndarray],
+              walls: Mapping[str, np.ndarray] | None = None):
+        """Append one snapshot (fields, and wall quantities if the file has them) and
+        flush it to disk."""
         n = self.count
-        fg = self.file["fields"]
-        for spec in self.specs:
-            ds = fg[spec.name]
-            ds.resize(n + 1, axis=0)
-            ds[n] = np.asarray(fields[spec.name], float)
-            ds.flush()
+        groups = [(self.file["fields"], self.specs, fields)]
+        if "walls" in self.file:
+            groups.append((self.file["walls"], self.wall_specs, walls))
+        for group, specs, values in groups:
+            for spec in specs:
+                ds = group[spec.name]
+                ds.resize(n + 1, axis=0)
+                ds[n] = np.asarray(values[spec.name], float)
+                ds.flush()
         for name, value in (("step", step), ("dt_next", dt_next), ("time", time)):
             ds = self.file[name]
             ds.resize(n + 1, axis=0)
@@ -161,11 +187,15 @@ def _open_for_append(path: Path) -> h5py.File:
         for name in ("time", "step", "dt_next"):
             ds = new.create_dataset(name, data=old[name][:n], maxshape=(None,), chunks=(256,))
             ds.attrs.update(dict(old[name].attrs))
-        fg = new.create_group("fields")
-        for name, src in old["fields"].items():
-            ds = fg.create_dataset(name, data=src[:n], maxshape=(None,) + src.shape[1:],
-                                   chunks=src.chunks)
-            ds.attrs.update(dict(src.attrs))
+        for group in ("fields", "walls"):
+            if group not in old:
+                continue
+            fg = new.create_group(group)
+            fg.attrs.update(dict(old[group].attrs))
+            for name, src in old[group].items():
+                ds = fg.create_dataset(name, data=src[:n], maxshape=(None,) + src.shape[1:],
+                                       chunks=src.chunks)
+                ds.attrs.update(dict(src.attrs))
     tmp.replace(path)
     return h5py.File(path, "r+", libver="latest")
 
@@ -196,6 +226,9 @@ def read_last(path) -> dict:
 def open_snapshots(path):
     """Load a snapshot file as an :class:`xarray.Dataset` (dims time, y, x).
 
+    Wall quantities, when present, are variables ``wall_<name>`` on (time, wall)
+    with ``wall`` = ("bottom", "top").
+
     Only completed snapshots are returned (a file still being written, or
     left by a killed run, is cut at its last full snapshot).
     """
@@ -213,5 +246,9 @@ def open_snapshots(path):
         data = {}
         for name, ds in f["fields"].items():
             data[name] = (dims, ds[:n], dict(ds.attrs))
+        if "walls" in f:
+            coords["wall"] = ("wall", list(WALLS))
+            for name, ds in f["walls"].items():
+                data[f"wall_{name}"] = (("time", "wall"), ds[:n], dict(ds.attrs))
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
     return xr.Dataset(data, coords=coords, attrs=attrs)

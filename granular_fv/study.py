@@ -342,9 +342,10 @@ def load_study(study, base_dir=None) -> Study:
 
 
 def _known_outputs() -> list[str]:
-    from granular_fv.snapshots import DERIVED_FIELDS, STATE_FIELDS
+    from granular_fv.snapshots import DERIVED_FIELDS, STATE_FIELDS, WALL_FIELDS, WALLS
 
-    return list(RUN_OUTPUTS) + [f.name for f in STATE_FIELDS + DERIVED_FIELDS]
+    return (list(RUN_OUTPUTS) + [f.name for f in STATE_FIELDS + DERIVED_FIELDS]
+            + [f"wall_{f.name}_{side}" for f in WALL_FIELDS for side in WALLS])
 
 
 # --- one point --------------------------------------------------------------

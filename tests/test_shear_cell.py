@@ -57,6 +57,29 @@ def test_adiabatic_no_slip_cell_is_homogeneous(tmp_path, r_g, nu):
     assert np.max(np.abs(final["vy"].values)) < 1e-9
     assert_admissible(ds)
     assert ds.sizes["time"] > 3 and float(ds["T"][0].std()) > 0  # started non-uniform
+    assert np.all(final["wall_slip_velocity"].values == 0.0)
+    assert np.all(final["wall_energy_flux"].values == 0.0)
+    assert np.allclose(final["wall_shear_stress"].values, ref["tau"], rtol=1e-6)
+
+
+@pytest.mark.parametrize("wall_temperature", [2e-3, 2e-2])
+def test_fixed_temperature_walls(tmp_path, wall_temperature):
+    """Walls held colder or hotter than the sheared bulk: T meets the wall value, the
+    conduction through the walls closes the energy balance of the steady state."""
+    case = load_case(CASES / "shear_cell_adiabatic.toml",
+                     {**SMALL, "walls.temperature": "fixed",
+                      "walls.wall_temperature": wall_temperature})
+    result = run(case, tmp_path / "cell.h5")
+    assert result.status == "steady"
+    final = open_snapshots(tmp_path / "cell.h5").isel(time=-1)
+    assert np.all(final["wall_temperature"].values == wall_temperature)
+    temp = final["T"].values
+    flux = final["wall_energy_flux"].values
+    if wall_temperature < temp.mean():  # cold walls cool the flow, hot walls heat it
+        assert np.all(flux < 0) and temp[0] < temp[len(temp) // 2]
+    else:
+        assert np.all(flux > 0) and temp[0] > temp[len(temp) // 2]
+    assert_energy_balance(final, case)
 
 
 @pytest.mark.parametrize("walls", ["adiabatic_no_slip", "johnson_jackson"])
@@ -117,6 +140,20 @@ def test_johnson_jackson_cell(tmp_path):
     assert np.max(np.abs(tau / tau.mean() - 1)) < 1e-7
     # v_y balances the O(dy^2) pressure-smoothing mass flux only: small against U
     assert np.max(np.abs(final["vy"].values)) < 1e-3 * u_half
+    # wall quantities: the grains lag the walls symmetrically, the wall shear stress is the
+    # gap's, and the walls take out exactly the energy the bulk makes net (steady state)
+    slip = final["wall_slip_velocity"].values
+    assert slip[1] < 0 < slip[0] and abs(slip[0] + slip[1]) < 1e-9 * u_half
+    assert np.allclose(final["wall_shear_stress"].values, tau.mean(), rtol=1e-7)
+    assert_energy_balance(final, case)
+
+
+def assert_energy_balance(final, case):
+    """Steady state: production - dissipation over the gap + wall energy fluxes = 0."""
+    dy = case.grid.height / case.grid.ny
+    production = float(final["production"].sum()) * dy
+    net = production - float(final["dissipation"].sum()) * dy
+    assert abs(net + float(final["wall_energy_flux"].sum())) < 1e-8 * production
 
 
 def test_restart_matches_uninterrupted_run(tmp_path):
@@ -129,7 +166,8 @@ def test_restart_matches_uninterrupted_run(tmp_path):
                   restart=True)
     assert resumed.steps == full.steps and resumed.time == full.time
     a, b = open_snapshots(tmp_path / "full.h5"), open_snapshots(tmp_path / "part.h5")
-    for name in FIELDS:
+    assert b["wall_shear_stress"].shape == (b.sizes["time"], 2)
+    for name in FIELDS + ("wall_slip_velocity", "wall_shear_stress"):
         x, y = a[name].values[-1], b[name].values[-1]
         assert np.max(np.abs(x - y)) <= 1e-10 * max(1.0, np.max(np.abs(x))), name
 
@@ -165,6 +203,7 @@ def test_killed_run_leaves_readable_file_and_restarts(tmp_path):
     assert res.returncode == 0, res.stderr
     ds2 = open_snapshots(out)
     assert ds2.sizes["time"] > n and np.allclose(ds2.time.values[:n], ds.time.values)
+    assert ds2["wall_slip_velocity"].shape == (ds2.sizes["time"], 2)
 
 
 def test_divergence_exit_code_and_last_good_state(tmp_path):
