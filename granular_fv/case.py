@@ -430,6 +430,9 @@ def _cross_checks(c: Case) -> None:
     for name, value in (("orientation.initial", c.orientation.initial),
                         ("walls.wall_orientation", c.walls.wall_orientation)):
         _check_orientation_key(src, name, value)
+    if c.kind == "shear_cell" and c.grid.ny < 2:
+        raise CaseError(f"{src}: key grid.ny = {c.grid.ny}: a shear cell needs at least two "
+                        f"cells between its walls, must be in [2, inf)")
     if c.grid.nx != 1:
         raise CaseError(f"{src}: key grid.nx = {c.grid.nx}: 2D cases are not available yet, "
                         f"must be 1")

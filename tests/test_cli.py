@@ -141,3 +141,20 @@ def test_trace_not_one_rejected(tmp_path):
     raw["orientation"]["initial"] = [[0.4, 0.1, 0], [0.1, 0.4, 0], [0, 0, 0.2]]
     case = validate(raw)
     assert case.initial_orientation() == pytest.approx([0.4, 0.4, 0.1, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("override, key", [
+    ("grid.ny=1", "grid.ny"),
+    ("orientation.diffusivity=-1e-3", "orientation.diffusivity"),
+    ('walls.orientation="free"', "walls.orientation"),
+    ("walls.wall_orientation=[0.9, 0.9, 0.0, 0.0, 0.0]", "walls.wall_orientation"),
+    ("temperature.density_gradient_flux=3", "temperature.density_gradient_flux"),
+    ('solver.assembly="fast"', "solver.assembly"),
+])
+def test_invalid_shear_cell_input_exit_2(tmp_path, override, key):
+    case = CASES / "shear_cell.toml"
+    out = tmp_path / "x.h5"
+    res = cli("run", case, "-o", out, "--set", override)
+    assert res.returncode == 2, res.stderr
+    assert key in res.stderr and str(case) in res.stderr
+    assert not out.exists()
