@@ -39,7 +39,7 @@ def _histories(ds):
     t = ds.time.values
     for ax, (name, label) in zip(axes.flat, HISTORY_0D, strict=True):
         ax.plot(t, ds[name].values)
-        ax.set_xlabel("t [s]")
+        _time_axis(ax, t)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     return fig
@@ -59,11 +59,26 @@ def _profiles(ds):
         ax.grid(alpha=0.3)
     axes.flat[0].legend(fontsize=7)
     t = ds.time.values
-    hist = ((ds["T"].mean("y"), "mean T [m²/s²]"), (ds["S"].mean("y"), "mean S"),
-            (ds["vx"].isel(y=0), "v_x at first cell [m/s]"))
+    third = ((ds["wall_slip_velocity"], "wall slip v_x − U_w [m/s]")
+             if "wall_slip_velocity" in ds else (ds["vx"].isel(y=0), "v_x at first cell [m/s]"))
+    hist = ((ds["T"].mean("y"), "mean T [m²/s²]"), (ds["S"].mean("y"), "mean S"), third)
     for ax, (series, label) in zip(axes.flat[6:], hist, strict=True):
-        ax.plot(t, series.values)
-        ax.set_xlabel("t [s]")
+        if "wall" in series.dims:
+            for wall in series.wall.values:
+                ax.plot(t, series.sel(wall=wall).values, label=str(wall))
+            ax.legend(fontsize=7)
+        else:
+            ax.plot(t, series.values)
+        _time_axis(ax, t)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     return fig
+
+
+def _time_axis(ax, t):
+    """Logarithmic time when the snapshots span more than two decades (fast transients
+    followed by large steps to steady state)."""
+    positive = t[t > 0]
+    if len(positive) > 1 and positive.max() > 100 * positive.min():
+        ax.set_xscale("symlog", linthresh=positive.min())
+    ax.set_xlabel("t [s]")
