@@ -743,21 +743,32 @@ class Engine:
 
         ``slip_velocity`` v_x - U_w on the wall face [m/s]; ``shear_stress``
         tau on the wall face, the discrete x-momentum flux [Pa];
-        ``temperature`` T on the wall face [m^2/s^2]; ``energy_flux`` the flux
-        of fluctuation energy from the wall into the flow [W/m^2] (0 at
-        adiabatic walls, the Johnson-Jackson flux, or the conduction through
-        the half cell at fixed-T walls).
+        ``normal_stress`` sigma_yy on the wall face, the discrete y-momentum
+        flux: the extrapolated wall pressure and the viscous part through the
+        half cell [Pa]; ``temperature`` T on the wall face [m^2/s^2];
+        ``energy_flux`` the flux of fluctuation energy from the wall into the
+        flow [W/m^2] (0 at adiabatic walls, the Johnson-Jackson flux, or the
+        conduction through the half cell at fixed-T walls).
         """
         g, m = self.geometry, self.material
         op = self.assemble(q, 0.0)
-        qf = op["face_state"]
+        qf, k = op["face_state"], op["viscous"]
         faces, cells = (0, g.n), (0, g.n - 1)
+        pressure = closures.pressure(q[NU], q[TEMP], m)
         out = {"slip_velocity": np.array([qf[VX, f] - w.wall_velocity
                                           for f, w in zip(faces, self.walls, strict=True)]),
                "shear_stress": self.face_shear_stress(q, op)[list(faces)],
+               "normal_stress": np.zeros(2),
                "temperature": qf[TEMP, list(faces)],
                "energy_flux": np.zeros(2)}
         for side, (face, cell) in enumerate(zip(faces, cells, strict=True)):
+            normal = (-1.0, 1.0)[side]  # outward
+            sigma = pressure[cell] + normal * 0.5 * g.dy * q[DPDY, cell]
+            for kk, col in enumerate(VELOCITY_ROWS):  # components with wall data only
+                if self.wall_value(col, side) is not None and k[1, kk, face] != 0.0:
+                    gradient = normal * (qf[col, face] - q[col, cell]) / (0.5 * g.dy)
+                    sigma -= k[1, kk, face] * gradient
+            out["normal_stress"][side] = sigma
             wall = self.walls[side]
             if wall.temperature == "johnson_jackson":
                 out["energy_flux"][side] = op["wall"].energy(q[:, [0, -1]])[side] * g.dy

@@ -148,6 +148,8 @@ class ManufacturedSource:
 #: (alpha != 0, phi and psi from the fits, e < 1).
 VERIFICATION_MATERIAL = Material(2500.0, 1e-3, 0.9, 0.5, 0.8, 0.67)
 VERIFICATION_ORIENTATION = OrientationParameters()
+#: Gravity of the verification problem [m/s^2] (|g| = 9.81, 30 degrees from the normal).
+VERIFICATION_GRAVITY = (9.81 * np.sin(np.pi / 6), -9.81 * np.cos(np.pi / 6))
 SCALES = np.array([0.45, 2.0, 2.0, 0.01, 1.0, 1.0, 1.0, 1.0, 1.0, 1e5])
 
 
@@ -166,11 +168,12 @@ def verification_engine(n: int, state: ManufacturedState, source_extensions=None
     walls = tuple(WallCondition("no_slip", q_wall[VX, i], 0.5, "fixed", q_wall[TEMP, i], 0.9,
                                 "fixed", tuple(q_wall[A_ROWS, i])) for i in (0, 1))
     source = ManufacturedSource(state, VERIFICATION_MATERIAL, VERIFICATION_ORIENTATION,
+                                VERIFICATION_GRAVITY,
                                 **(extensions if source_extensions is None
                                    else source_extensions))
     engine = Engine(VERIFICATION_MATERIAL, VERIFICATION_ORIENTATION, n, state.height, walls,
-                    source=source, sweep=SweepSettings(tolerance=1e-11, max_sweeps=30),
-                    **extensions)
+                    VERIFICATION_GRAVITY, source=source,
+                    sweep=SweepSettings(tolerance=1e-11, max_sweeps=30), **extensions)
     q = np.zeros((NF, n))
     q[:DPDY] = state.fields(engine.geometry.y, 0.0)[0]
     q[DPDY] = engine.cell_pressure_gradient(q)

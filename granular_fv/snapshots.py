@@ -71,6 +71,7 @@ DERIVED_FIELDS = (
 WALL_FIELDS = (
     FieldSpec("slip_velocity", "m/s", "v_x - U_w on the wall face"),
     FieldSpec("shear_stress", "Pa", "tau = -sigma_xy on the wall face (x-momentum flux)"),
+    FieldSpec("normal_stress", "Pa", "sigma_yy on the wall face (y-momentum flux)"),
     FieldSpec("temperature", "m^2/s^2", "granular temperature on the wall face"),
     FieldSpec("energy_flux", "W/m^2", "flux of fluctuation energy from the wall into the flow"),
 )

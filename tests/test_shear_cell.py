@@ -112,6 +112,28 @@ def test_prescribed_temperature_cell(tmp_path, walls):
         assert np.max(np.abs(tau / tau.mean() - 1)) < 1e-7
 
 
+@pytest.mark.parametrize("incline", [0.0, 90.0])
+def test_gravity_is_carried_by_the_walls(tmp_path, incline):
+    """Steady momentum balance of the whole cell under gravity g = (g sin b, -g cos b):
+    the walls carry the layer's weight, sigma_yy(bottom) - sigma_yy(top) = g cos b M and
+    tau(top) - tau(bottom) = -g sin b M with M = rho_p int nu dy, to solver tolerance."""
+    g = 2.0
+    case = load_case(CASES / "shear_cell.toml", {**SMALL, "gravity.magnitude": g,
+                                                 "gravity.incline_deg": incline})
+    result = run(case, tmp_path / "cell.h5")
+    assert result.status == "steady"
+    final = open_snapshots(tmp_path / "cell.h5").isel(time=-1)
+    mass = case.material.density * float(final["nu"].sum()) * case.grid.height / case.grid.ny
+    beta = np.radians(incline)
+    normal, shear = final["wall_normal_stress"].values, final["wall_shear_stress"].values
+    weight = g * mass
+    assert abs(normal[0] - normal[1] - g * np.cos(beta) * mass) < 1e-8 * weight
+    assert abs(shear[1] - shear[0] + g * np.sin(beta) * mass) < 1e-8 * weight
+    if incline == 0.0:  # the layer settles: denser at the bottom
+        nu = final["nu"].values
+        assert nu[: len(nu) // 4].mean() > nu[-len(nu) // 4:].mean()
+
+
 def test_johnson_jackson_cell(tmp_path):
     case = load_case(CASES / "shear_cell.toml", SMALL)
     out = tmp_path / "jj.h5"
