@@ -254,7 +254,8 @@ def field_scales(case: Case) -> np.ndarray:
     tstar = (case.temperature.tstar if case.temperature.mode == "prescribed"
              else case.temperature.initial_tstar)
     s[TEMP] = tstar * (case.material.diameter * case.shear_rate()) ** 2
-    s[DPDY] = pressure(case.flow.nu, s[TEMP], case.material_model()) / case.grid.height
+    # G enters the equations only times dy (pressure smoothing, wall extrapolation)
+    s[DPDY] = pressure(case.flow.nu, s[TEMP], case.material_model()) * case.grid.ny / case.grid.height
     return s
 
 
