@@ -53,17 +53,25 @@ def plot_homogeneous(table, path: Path) -> Path:
     return path
 
 
-def plot_shear_cell(table, path: Path) -> Path:
-    fig, axes = plt.subplots(2, 2, figsize=(9, 7), constrained_layout=True)
+def plot_shear_cell(table, path: Path, wall_speed: float = 2.0) -> Path:
+    """Gap means of S, theta, T*, tau/p and, at the top wall, the relative slip and the wall
+    friction coefficient tau_w/sigma_yy,w, against mean nu for each specularity."""
+    table = table.assign(
+        relative_slip=-table["wall_slip_velocity_top"] / (0.5 * wall_speed),
+        wall_friction=table["wall_shear_stress_top"] / table["wall_normal_stress_top"])
+    panels = PANELS + (("relative_slip", "slip at the wall / (U/2)"),
+                       ("wall_friction", "wall friction tau_w / sigma_yy,w"))
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7), constrained_layout=True)
     cmap = plt.get_cmap("viridis")
     levels = sorted(table["walls.specularity"].unique())
-    for ax, (column, label) in zip(axes.flat, PANELS, strict=True):
+    for ax, (column, label) in zip(axes.flat, panels, strict=True):
         for k, (phi_w, group) in enumerate(table.groupby("walls.specularity")):
             group = group.sort_values("flow.nu")
             ax.plot(group["flow.nu"], group[column], "-o", ms=3,
                     color=cmap(k / max(1, len(levels) - 1)), label=f"phi_w = {phi_w:g}")
         ax.set_xlabel("mean nu")
-        ax.set_ylabel(label + " (mean over the gap)")
+        ax.set_ylabel(label if column.startswith(("relative", "wall")) else
+                      label + " (mean over the gap)")
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("Johnson-Jackson shear cell: wall specularity x mean nu")
     fig.savefig(path, dpi=120)
