@@ -290,13 +290,15 @@ def test_bundled_shear_cell_study_parses():
 @pytest.mark.slow
 def test_bundled_shear_cell_study(tmp_path):
     """cases/study_shear_cell.toml end to end (30 Johnson-Jackson cells, 2 workers): every
-    point steady, and at every nu more wall friction (larger specularity) carries more
-    stress into the layer and heats it more, while denser layers are cooler."""
+    point steady, and at every nu more wall friction (larger specularity) means less slip,
+    carries more stress into the layer and heats it more, while denser layers are cooler."""
     table = run_study(CASES / "study_shear_cell.toml", tmp_path / "study", workers=2,
                       progress=0)
     assert len(table) == 30 and (table["status"] == "steady").all()
     for _, rows in table.groupby("flow.nu"):
         rows = rows.sort_values("walls.specularity")
         assert np.all(np.diff(rows["tau_star"]) > 0) and np.all(np.diff(rows["Tstar"]) > 0)
+        slip = -rows["wall_slip_velocity_top"].to_numpy()  # grains lag the top wall
+        assert np.all(slip > 0) and np.all(np.diff(slip) < 0)  # rougher walls, less slip
     for _, rows in table.groupby("walls.specularity"):
         assert np.all(np.diff(rows.sort_values("flow.nu")["Tstar"]) < 0)
