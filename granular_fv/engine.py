@@ -479,20 +479,20 @@ class Engine:
             d_units[k, 0, VELOCITY_AXIS[row], GRADIENT_AXIS] += 0.5
             d_units[k, 0, GRADIENT_AXIS, VELOCITY_AXIS[row]] += 0.5
         zero, one = np.zeros_like(nu), np.ones_like(nu)
-        sigma = stress(np.concatenate([d_cell[None], d_cell[None],
+        # states: q0; unit p, eta, lambda (the basis of sigma at D); viscous parts at D_k
+        sigma = stress(np.concatenate([np.repeat(d_cell[None], 4, axis=0),
                                        np.broadcast_to(d_units, (2,) + d_cell.shape)]),
-                       a_cell, np.array([p_pm[0], zero, zero, zero]),
-                       np.array([eta_pm[0], one, eta_pm[0], eta_pm[0]]),
-                       np.array([lam_pm[0], zero, lam_pm[0], lam_pm[0]]), m.alpha)
+                       a_cell, np.array([p_pm[0], one, zero, zero, zero, zero]),
+                       np.array([eta_pm[0], zero, one, zero, eta_pm[0], eta_pm[0]]),
+                       np.array([lam_pm[0], zero, zero, one, lam_pm[0], lam_pm[0]]), m.alpha)
         production = stress_working(sigma[0], d_cell)
-        tr_d = np.trace(d_cell, axis1=-2, axis2=-1)
-        working_pm = (-p_pm * tr_d + eta_pm * stress_working(sigma[1], d_cell)
-                      + lam_pm * tr_d**2)
+        w_p, w_eta, w_lam = (stress_working(sigma[k], d_cell) for k in (1, 2, 3))
+        working_pm = p_pm * w_p + eta_pm * w_eta + lam_pm * w_lam
         dissipation_pm = closures.collisional_dissipation(nu + pm, temp, m)
         dissipation = dissipation_pm[0]
         # Newton in T: the pressure working -p tr D is linear in T, the viscous
         # working scales with T^(1/2) and Gamma with T^(3/2)
-        pressure_working = -p * tr_d
+        pressure_working = p * w_p
         viscous_working = production - pressure_working
         src[TEMP] += 0.5 * viscous_working + 0.5 * dissipation
         src_m[TEMP, TEMP] += (pressure_working + 0.5 * viscous_working
@@ -502,7 +502,7 @@ class Engine:
         self._local_coupling(src_m, src, TEMP, NU, (net[0] - net[1]) / (2 * H_NU), q0)
         # Newton in the velocity gradients
         for k, row in enumerate(VELOCITY_ROWS):
-            slope = (stress_working(sigma[0], d_units[k]) + stress_working(sigma[2 + k], d_cell))
+            slope = stress_working(sigma[0], d_units[k]) + stress_working(sigma[4 + k], d_cell)
             self._gradient_coupling(conv, diff, src_m, src, TEMP, row, slope, q0, interior)
 
         # -- orientation (Eq. 10) -----------------------------------------------------
