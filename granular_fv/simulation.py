@@ -255,7 +255,8 @@ def field_scales(case: Case) -> np.ndarray:
              else case.temperature.initial_tstar)
     s[TEMP] = tstar * (case.material.diameter * case.shear_rate()) ** 2
     # G enters the equations only times dy (pressure smoothing, wall extrapolation)
-    s[DPDY] = pressure(case.flow.nu, s[TEMP], case.material_model()) * case.grid.ny / case.grid.height
+    dy = case.grid.height / case.grid.ny
+    s[DPDY] = pressure(case.flow.nu, s[TEMP], case.material_model()) / dy
     return s
 
 
