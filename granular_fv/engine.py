@@ -466,7 +466,7 @@ class Engine:
                 self._flux_coupling(conv, src, TEMP, col, -dmu[col] * dnu_f, q0, interior)
         a_cell = unpack_orientation(a5.T)
         d_cell = 0.5 * (grad + np.swapaxes(grad, -1, -2))
-        # -sigma:D and its Newton slopes from one batch of four stress evaluations:
+        # -sigma:D and its Newton slopes from one batch of six stress evaluations:
         # sigma is linear in (p, eta, lambda) and affine in D (sigma = p I + S(D)), so
         # -sigma:D = p w_p + eta w_eta + lambda w_lambda at any nu, and its derivative
         # along a unit velocity gradient L_k (D_k = sym L_k) is -sigma(D):D_k - S(D_k):D
