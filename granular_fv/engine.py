@@ -9,7 +9,9 @@ latest iterate q0 and solves
         == DiffusionTerm(K) + FullyImplicitSourceTerm(R) + s
 
 with per-face (K, c) and per-cell (m, R, s) coefficient arrays refreshed in
-place.  Every linearisation is written as ``J (q - q0)`` plus the exact
+place; by default the whole system is one
+:class:`~granular_fv.fipy_terms.BlockFiniteVolumeTerm`, which assembles the
+same matrix as those terms block by block.  Every linearisation is written as ``J (q - q0)`` plus the exact
 discrete operator at q0 (deferred correction), so a converged sweep solves the
 nonlinear discrete equations exactly; the table lists what sits in the matrix.
 
@@ -33,6 +35,8 @@ div(kappa grad T)               Diffusion (T,T) + Convection (T, nu/T)     T, nu
 Eq. 10 rate R(A, L, T, nu)      ImplicitSource 5x5 Jacobian + source,      A (exact: R is
                                 gradient couplings (A, v), (A, T/nu)       quadratic), v, T, nu
 Johnson-Jackson walls           wall-cell sources                          nu, v_x, T (Newton)
+optional d(mu dnu/dy)/dy        Diffusion (T,nu) + Convection (T, nu/T)    nu, T (Newton)
+optional d(D_A dA/dy)/dy        Diffusion (A_i,A_i)                        A
 ==============================  =========================================  =======================
 
 The mesh is ``fipy.Grid1D`` whose coordinate is the physical y (the gradient
