@@ -175,6 +175,7 @@ class Engine:
         self._scale_hint[[VX, VY]] = max(abs(w.wall_velocity) for w in walls) or 1.0
         self._basis = self._viscous_basis()
         self.max_mass_correction = 0.0  # largest relative shift of mean(nu) in a step
+        self._slip_slope = np.zeros(2)  # d v_w/d v_P at the walls, refreshed by assemble()
         self.mesh = fipy.Grid1D(nx=ny, dx=self.geometry.dy)
         n, nf = ny, ny + 1
         self.q = fipy.CellVariable(mesh=self.mesh, elementshape=(NF,), value=0.0, hasOld=True)
