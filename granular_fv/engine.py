@@ -11,9 +11,10 @@ latest iterate q0 and solves
 with per-face (K, c) and per-cell (m, R, s) coefficient arrays refreshed in
 place; by default the whole system is one
 :class:`~granular_fv.fipy_terms.BlockFiniteVolumeTerm`, which assembles the
-same matrix as those terms block by block.  Every linearisation is written as ``J (q - q0)`` plus the exact
-discrete operator at q0 (deferred correction), so a converged sweep solves the
-nonlinear discrete equations exactly; the table lists what sits in the matrix.
+same matrix as those terms block by block.  Every linearisation is written as
+``J (q - q0)`` plus the exact discrete operator at q0 (deferred correction), so
+a converged sweep solves the nonlinear discrete equations exactly; the table
+lists what sits in the matrix.
 
 ==============================  =========================================  =======================
 continuous term                 FiPy term                                  implicit in
@@ -30,7 +31,7 @@ same, through eta(nu, T), A     Convection (vi, nu/T/A) + wall-cell terms  nu, T
 rho nu g                        ImplicitSource (vi,nu)                     nu
 (3/2) rho nu DT/Dt              Transient + Convection as for v            T
 div(kappa grad T)               Diffusion (T,T) + Convection (T, nu/T)     T, nu (Newton)
--sigma:D                        source + gradient couplings (T, v)         v, T, nu (Newton)
+-sigma:D                        source + gradient couplings (T, v)         v, T, nu, A (Newton)
 -Gamma ~ T^(3/2)                ImplicitSource (T,T) + source              T, nu (Newton)
 Eq. 10 rate R(A, L, T, nu)      ImplicitSource 5x5 Jacobian + source,      A (exact: R is
                                 gradient couplings (A, v), (A, T/nu)       quadratic), v, T, nu
@@ -471,7 +472,7 @@ class Engine:
                 self._flux_coupling(conv, src, TEMP, col, -dmu[col] * dnu_f, q0, interior)
         a_cell = unpack_orientation(a5.T)
         d_cell = 0.5 * (grad + np.swapaxes(grad, -1, -2))
-        # -sigma:D and its Newton slopes from one batch of six stress evaluations:
+        # -sigma:D and its Newton slopes from one batch of eleven stress evaluations:
         # sigma is linear in (p, eta, lambda) and affine in D (sigma = p I + S(D)), so
         # -sigma:D = p w_p + eta w_eta + lambda w_lambda at any nu, and its derivative
         # along a unit velocity gradient L_k (D_k = sym L_k) is -sigma(D):D_k - S(D_k):D
@@ -484,12 +485,19 @@ class Engine:
             d_units[k, 0, VELOCITY_AXIS[row], GRADIENT_AXIS] += 0.5
             d_units[k, 0, GRADIENT_AXIS, VELOCITY_AXIS[row]] += 0.5
         zero, one = np.zeros_like(nu), np.ones_like(nu)
-        # states: q0; unit p, eta, lambda (the basis of sigma at D); viscous parts at D_k
+        # states: q0; unit p, eta, lambda (the basis of sigma at D); viscous parts at D_k;
+        # the five A directions (sigma is affine in A)
+        n_a = len(A_DIRECTIONS)
         sigma = stress(np.concatenate([np.repeat(d_cell[None], 4, axis=0),
-                                       np.broadcast_to(d_units, (2,) + d_cell.shape)]),
-                       a_cell, np.array([p_pm[0], one, zero, zero, zero, zero]),
-                       np.array([eta_pm[0], zero, one, zero, eta_pm[0], eta_pm[0]]),
-                       np.array([lam_pm[0], zero, zero, one, lam_pm[0], lam_pm[0]]), m.alpha)
+                                       np.broadcast_to(d_units, (2,) + d_cell.shape),
+                                       np.repeat(d_cell[None], n_a, axis=0)]),
+                       np.concatenate([np.repeat(a_cell[None], 6, axis=0),
+                                       a_cell + A_DIRECTIONS[:, None]]),
+                       np.array([p_pm[0], one, zero, zero, zero, zero] + [p_pm[0]] * n_a),
+                       np.array([eta_pm[0], zero, one, zero, eta_pm[0], eta_pm[0]]
+                                + [eta_pm[0]] * n_a),
+                       np.array([lam_pm[0], zero, zero, one, lam_pm[0], lam_pm[0]]
+                                + [lam_pm[0]] * n_a), m.alpha)
         production = stress_working(sigma[0], d_cell)
         w_p, w_eta, w_lam = (stress_working(sigma[k], d_cell) for k in (1, 2, 3))
         working_pm = p_pm * w_p + eta_pm * w_eta + lam_pm * w_lam
@@ -505,6 +513,10 @@ class Engine:
         # Newton in nu of the local energy sources (g0 is steep in dense flow)
         net = working_pm[1:3] - dissipation_pm[1:3]
         self._local_coupling(src_m, src, TEMP, NU, (net[0] - net[1]) / (2 * H_NU), q0)
+        # Newton in A (exact: -sigma:D is affine in A)
+        for j in range(n_a):
+            slope = stress_working(sigma[6 + j], d_cell) - production
+            self._local_coupling(src_m, src, TEMP, A_ROWS.start + j, slope, q0)
         # Newton in the velocity gradients
         for k, row in enumerate(VELOCITY_ROWS):
             slope = stress_working(sigma[0], d_units[k]) + stress_working(sigma[4 + k], d_cell)
