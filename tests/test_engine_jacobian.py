@@ -53,6 +53,10 @@ def test_matrix_is_the_jacobian_up_to_lagged_couplings():
     # exact couplings: the viscous momentum flux in v_x, the mass flux in v_y
     for pair in (("vx", "vx"), ("vy", "vx"), ("nu", "vy")):
         assert worst[pair] < 1e-6, (pair, worst[pair])
+    # the stress working in A is exact in the cell; at Johnson-Jackson walls A also moves
+    # the slip velocity (through the wall viscosity), which stays lagged
+    for col in ("Axx", "Ayy", "Axy"):
+        assert worst["T", col] < 0.01, (col, worst["T", col])
     # the production and Eq. 10 in dv_x/dy, the wall cells' one-sided gradient included
     # (interior cells carry an O(dy slope'/slope) error of the flux form)
     for row in ("T", "Axx", "Ayy", "Axy"):
