@@ -545,6 +545,14 @@ class Engine:
         for col, d_rate in zip(VELOCITY_ROWS, rate_slopes, strict=True):
             self._gradient_coupling(conv, diff, src_m, src, A_ROWS, col, d_rate, q0, interior)
 
+        # -- Newton of the convective derivatives in the transporting flux ---------------
+        # momentum and energy are carried by the mass flux rho (nu v_y + F), A by v_y
+        for rows, factor in ((VX, 1.0), (VY, 1.0), (TEMP, 1.5)):
+            for col, slope_f in ((VY, rho * nu_f), (NU, rho * vy_f)):
+                self._convective_coupling(conv, diff, src_m, src, rows, col,
+                                          factor * slope_f * interior, q0)
+        self._convective_coupling(conv, diff, src_m, src, A_ROWS, VY, interior, q0)
+
         # -- Newton in nu of the inertia rho nu dq/dt -----------------------------------
         if dt is not None:
             for row in (VX, VY, TEMP):
@@ -645,16 +653,18 @@ class Engine:
         src[row] -= g.divergence(slope_f * g.face_average(q0[col])) - q0[col] * div_slope
         if n < 3 or col not in VELOCITY_ROWS:
             return
-        walls = ((0, 1, 1, 1.0), (n - 1, n - 2, n - 1, -1.0))  # cell, neighbour, face, sign
-        for side, (cell, nb, face, sign) in enumerate(walls):
+        # one-sided couplings of the two wall cells to their neighbours (faces 1 and n-1)
+        alpha = np.zeros(np.shape(slope_f))  # wall cell 0 <- cell 1
+        beta = np.zeros(np.shape(slope_f))  # wall cell n-1 <- cell n-2
+        walls = ((0, 1, 1.0, alpha), (n - 1, n - 1, -1.0, beta))  # cell, face, sign, target
+        for side, (cell, face, sign, target) in enumerate(walls):
             d_own, d_nb = self._wall_gradient_weights(col, side)
             generic = sign * slope_f[..., face] / (2.0 * g.dy)  # of the form above: -/+ for P/N
-            own = slope[..., cell] * d_own + generic
-            neighbour = slope[..., cell] * d_nb - generic
-            self._local_coupling(src_m, src, row, col, own, q0, cell)
-            # right-hand side += neighbour (q_N - q0_N): an implicit one-sided coupling
-            self._neighbour_coupling(conv, diff, src_m, row, col, cell, nb, -neighbour)
-            src[row, cell] -= neighbour * q0[col, nb]
+            self._local_coupling(src_m, src, row, col, slope[..., cell] * d_own + generic, q0,
+                                 cell)
+            # the source is on the right-hand side: its coupling enters the left with a minus
+            target[..., face] = -(slope[..., cell] * d_nb - generic)
+        self._face_pair_coupling(conv, diff, src_m, src, row, col, alpha, beta, q0)
 
     def _wall_gradient_weights(self, row, side):
         """d(dv/dy at the wall cell)/d(v at the wall cell, v at its neighbour), per
@@ -666,20 +676,44 @@ class Engine:
         slip = self._slip_slope[side] if row == VX else 0.0
         return sign * (3.0 - 4.0 * slip) / (3.0 * dy), sign / (3.0 * dy)
 
-    def _neighbour_coupling(self, conv, diff, src_m, row, col, cell, next_cell, gamma):
-        """Add ``gamma * q_col`` of the adjacent cell ``next_cell`` to the left-hand side of
-        ``row`` in ``cell`` only (per unit volume, implicit).
+    def _convective_coupling(self, conv, diff, src_m, src, row, col, slope_f, q0):
+        """Newton in q_col of the transporting flux m of a convective derivative.
 
-        Built from flux terms on the face between the two cells: a central
-        convection coefficient beta and a diffusion coefficient -gamma dy^2/2
-        (beta = +/- gamma dy) give ``gamma q_N`` in ``cell`` and ``-gamma q_N``
-        in ``next_cell``, which a cell source there cancels.
+        The engine writes m dq/dy as ``d(m q)/dy - q dm/dy`` (a central convection
+        term and a cell source).  With ``dm_f = slope_f * dq_col,f`` (face means)
+        its change in cell P is ``[dm_e (q_e - q_P) - dm_w (q_w - q_P)] / dy``: a
+        cell term and a one-sided coupling to each neighbour.
+        """
+        g = self.geometry
+        q = q0[row]
+        q_f = g.face_average(q)
+        lower = np.zeros(np.shape(q_f))  # the cell below each face, through that face
+        upper = np.zeros(np.shape(q_f))  # the cell above it
+        lower[..., 1:-1] = slope_f[1:-1] * (q_f[..., 1:-1] - q[..., :-1]) / (2.0 * g.dy)
+        upper[..., 1:-1] = -slope_f[1:-1] * (q_f[..., 1:-1] - q[..., 1:]) / (2.0 * g.dy)
+        own = lower[..., 1:] + upper[..., :-1]
+        self._local_coupling(src_m, src, row, col, -own, q0)
+        self._face_pair_coupling(conv, diff, src_m, src, row, col, lower, upper, q0)
+
+    def _face_pair_coupling(self, conv, diff, src_m, src, row, col, alpha, beta, q0):
+        """Add ``alpha_f (q_R - q0_R)`` to the left-hand side of ``row`` in the cell L below
+        each interior face f, and ``beta_f (q_L - q0_L)`` in the cell R above it (per unit
+        volume, col = the field q; alpha, beta (..., n+1), zero on the walls).
+
+        Any two one-sided neighbour couplings of a face come from flux terms there: a
+        central convection coefficient dy (alpha - beta) and a diffusion coefficient
+        -dy^2 (alpha + beta)/2 give them, plus -beta in L's and -alpha in R's own
+        coefficient, which cell sources cancel; the explicit part keeps the value at q0
+        (deferred correction).
         """
         dy = self.geometry.dy
-        face = max(cell, next_cell)  # face k lies between cells k-1 and k
-        conv[row, col, face] += gamma * dy * (1.0 if next_cell > cell else -1.0)
-        diff[row, col, face] -= 0.5 * gamma * dy * dy
-        src_m[row, col, next_cell] -= gamma
+        conv[row, col] += dy * (alpha - beta)
+        diff[row, col] -= 0.5 * dy * dy * (alpha + beta)
+        src_m[row, col] -= beta[..., 1:] + alpha[..., :-1]
+        explicit = np.zeros(np.shape(alpha)[:-1] + (self.geometry.n,))
+        explicit[..., :-1] += alpha[..., 1:-1] * q0[col, 1:]
+        explicit[..., 1:] += beta[..., 1:-1] * q0[col, :-1]
+        src[row] += explicit
 
     def _restore_total_mass(self, q1: np.ndarray, dt: float, t_new: float) -> None:
         """Set the mean of nu from the exact conservation law (uniform cells).
