@@ -97,7 +97,7 @@ H_NU = 1e-7
 #: Change of the full A (3x3) per unit change of each of its five stored components.
 A_DIRECTIONS = unpack_orientation(np.eye(5)) - unpack_orientation(np.zeros(5))
 #: Fields in which the wall closures are linearised (Newton) in the wall cells.
-WALL_NEWTON_COLUMNS = (NU, VX, TEMP)
+WALL_NEWTON_COLUMNS = (NU, VX, TEMP) + tuple(range(A_ROWS.start, A_ROWS.stop))
 
 @dataclass(frozen=True)
 class SweepSettings:
@@ -176,7 +176,8 @@ class Engine:
         self._scale_hint[[VX, VY]] = max(abs(w.wall_velocity) for w in walls) or 1.0
         self._basis = self._viscous_basis()
         self.max_mass_correction = 0.0  # largest relative shift of mean(nu) in a step
-        self._slip_slope = np.zeros(2)  # d v_w/d v_P at the walls, refreshed by assemble()
+        # d v_w/d q_col (WALL_NEWTON_COLUMNS, 2) in the wall cells, refreshed by assemble()
+        self._slip_slopes = np.zeros((len(WALL_NEWTON_COLUMNS), 2))
         self.mesh = fipy.Grid1D(nx=ny, dx=self.geometry.dy)
         n, nf = ny, ny + 1
         self.q = fipy.CellVariable(mesh=self.mesh, elementshape=(NF,), value=0.0, hasOld=True)
@@ -378,10 +379,8 @@ class Engine:
         batch, steps = self._wall_batch(q0)
         wall_batch = self._wall_closures(batch)
         wall = wall_batch.select(0)
-        k = WALL_NEWTON_COLUMNS.index(VX)  # d v_w / d v_P at Johnson-Jackson walls
-        slip = wall_batch.slip_face_velocity
-        self._slip_slope = np.nan_to_num((slip[:, 2 * k + 1] - slip[:, 2 * k + 2])
-                                         / (2.0 * steps[k]))
+        slip = wall_batch.slip_face_velocity  # d v_w / d q at Johnson-Jackson walls
+        self._slip_slopes = np.nan_to_num((slip[:, 1::2] - slip[:, 2::2]).T / (2.0 * steps))
         qf = self.face_state(q0, slip=wall.slip_face_velocity)
         nu_f, vy_f, temp_f = qf[NU], qf[VY], qf[TEMP]
         k_face = self.viscous_coefficients(nu_f, temp_f, qf[A_ROWS])
@@ -664,6 +663,12 @@ class Engine:
                                  cell)
             # the source is on the right-hand side: its coupling enters the left with a minus
             target[..., face] = -(slope[..., cell] * d_nb - generic)
+            if col == VX:  # v_w of a Johnson-Jackson wall moves with the wall cell's state
+                for k, other in enumerate(WALL_NEWTON_COLUMNS):
+                    d_wall = self._slip_slopes[k, side]
+                    if other != VX and d_wall != 0.0:
+                        self._local_coupling(src_m, src, row, other, slope[..., cell] * sign
+                                             * (-4.0 / (3.0 * g.dy)) * d_wall, q0, cell)
         self._face_pair_coupling(conv, diff, src_m, src, row, col, alpha, beta, q0)
 
     def _wall_gradient_weights(self, row, side):
@@ -673,7 +678,7 @@ class Engine:
         if row == VX and self.walls[side].velocity == "free_slip":
             return -sign / (2.0 * dy), sign / (2.0 * dy)
         # (-4 v_w + 3 v_P + v_N)/(3 dy); at a Johnson-Jackson wall v_w follows v_P
-        slip = self._slip_slope[side] if row == VX else 0.0
+        slip = self._slip_slopes[WALL_NEWTON_COLUMNS.index(VX), side] if row == VX else 0.0
         return sign * (3.0 - 4.0 * slip) / (3.0 * dy), sign / (3.0 * dy)
 
     def _convective_coupling(self, conv, diff, src_m, src, row, col, slope_f, q0):
@@ -715,6 +720,11 @@ class Engine:
         explicit[..., 1:] += beta[..., 1:-1] * q0[col, :-1]
         src[row] += explicit
 
+    def _admissible_iterate(self, q: np.ndarray) -> bool:
+        """Finite, 0 < nu < nu_c and T > 0: the closures can be evaluated at q."""
+        return bool(np.all(np.isfinite(q)) and np.all(q[TEMP] > 0.0) and np.all(q[NU] > 0.0)
+                    and np.all(q[NU] < self.material.nu_c))
+
     def _restore_total_mass(self, q1: np.ndarray, dt: float, t_new: float) -> None:
         """Set the mean of nu from the exact conservation law (uniform cells).
 
@@ -736,9 +746,10 @@ class Engine:
         self.q.setValue(q1)
 
     def _wall_batch(self, q0):
-        """Wall-cell states (NF, 2, 7): q0, then q0 -/+ h in each of WALL_NEWTON_COLUMNS.
+        """Wall-cell states (NF, 2, 1 + 2 k): q0, then q0 -/+ h in each of the k
+        WALL_NEWTON_COLUMNS.
 
-        Returns the batch and the steps h (3, 2) per column and wall.
+        Returns the batch and the steps h (k, 2) per column and wall.
         """
         wall_q = q0[:, [0, -1]]
         batch = np.repeat(wall_q[:, :, None], 1 + 2 * len(WALL_NEWTON_COLUMNS), axis=2)
@@ -837,8 +848,10 @@ class Engine:
         below ``CHANGE_FRACTION`` of the step's own change (so that slow
         approaches to a steady state are resolved), but never below
         ``UPDATE_FLOOR`` (round-off).
-        Returns (converged, sweeps, residual, update).  On return the
-        variable holds the last iterate; the caller accepts or restores it.
+        Returns (converged, sweeps, residual, update); an iterate outside
+        0 < nu < nu_c, T > 0 ends the step unconverged (the caller cuts it).
+        On return the variable holds the last iterate; the caller accepts or
+        restores it.
         """
         self.q.updateOld()
         update = np.inf
@@ -848,7 +861,7 @@ class Engine:
             self.assemble(q0, t_new, dt)
             residual = float(self.equation.sweep(var=self.q, dt=dt, solver=self.solver))
             q1 = self.state
-            if not np.all(np.isfinite(q1)):
+            if not self._admissible_iterate(q1):  # the step is too large: cut it
                 return False, sweep, residual, np.inf
             update = float(np.max(np.abs(q1 - q0) / scales[:, None]))
             change = float(np.max(np.abs(q1 - self.q.old.value) / scales[:, None]))
