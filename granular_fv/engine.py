@@ -380,7 +380,7 @@ class Engine:
         wall_batch = self._wall_closures(batch)
         wall = wall_batch.select(0)
         slip = wall_batch.slip_face_velocity  # d v_w / d q at Johnson-Jackson walls
-        self._slip_slopes = np.nan_to_num((slip[:, 1::2] - slip[:, 2::2]).T / (2.0 * steps))
+        self._slip_slopes = np.nan_to_num((slip[:, 1:] - slip[:, :1]).T / steps)
         qf = self.face_state(q0, slip=wall.slip_face_velocity)
         nu_f, vy_f, temp_f = qf[NU], qf[VY], qf[TEMP]
         k_face = self.viscous_coefficients(nu_f, temp_f, qf[A_ROWS])
@@ -429,15 +429,19 @@ class Engine:
         # and on the walls (where the face state is the wall cell's)
         dv_f = np.array([g.face_difference(q0[row]) for row in VELOCITY_ROWS])
         wall_dv = self._wall_gradients(q0, qf)
-        for col, dk in self._viscous_derivatives(qf, k_face).items():
-            dsigma = -np.einsum("ikf,kf->if", dk, dv_f)
-            for i, row in enumerate(VELOCITY_ROWS):
-                self._flux_coupling(conv, src, row, col, dsigma[i], q0, interior)
-                for side, (face, cell) in enumerate(((0, 0), (nf - 1, n - 1))):
-                    if self.wall_value(col, side) is not None:  # K_wall uses the wall value
-                        continue
-                    inflow = np.dot(dk[i, :, face], wall_dv[side]) / g.dy
-                    self._local_coupling(src_m, src, row, col, inflow, q0, cell)
+        derivatives = self._viscous_derivatives(qf, k_face)
+        cols = list(derivatives)
+        dk = np.array([derivatives[c] for c in cols])  # (cols, 2, 2, n+1)
+        dsigma = -np.einsum("cikf,kf->icf", dk, dv_f) * interior  # (2, cols, n+1)
+        velocities = slice(VX, VY + 1)
+        conv[velocities, cols] += dsigma
+        src[velocities] += g.divergence(np.einsum("icf,cf->if", dsigma,
+                                                  g.face_average(q0[cols])))
+        for side, (face, cell) in enumerate(((0, 0), (nf - 1, n - 1))):
+            free = [c for c in cols if self.wall_value(c, side) is None]  # K_wall uses data
+            inflow = np.einsum("cik,k->ic", dk[[cols.index(c) for c in free], :, :, face],
+                               wall_dv[side]) / g.dy
+            self._local_couplings(src_m, src, velocities, free, inflow, q0, cell)
         # pressure: -dp/dy; the same discrete gradient defines the auxiliary row G
         for row in (VY, DPDY):
             self._pressure_gradient(conv, src_m, src, row, q0, pf, dpf, interior)
@@ -513,22 +517,21 @@ class Engine:
         net = working_pm[1:3] - dissipation_pm[1:3]
         self._local_coupling(src_m, src, TEMP, NU, (net[0] - net[1]) / (2 * H_NU), q0)
         # Newton in A (exact: -sigma:D is affine in A)
-        for j in range(n_a):
-            slope = stress_working(sigma[6 + j], d_cell) - production
-            self._local_coupling(src_m, src, TEMP, A_ROWS.start + j, slope, q0)
-        # Newton in the velocity gradients
-        for k, row in enumerate(VELOCITY_ROWS):
-            slope = stress_working(sigma[0], d_units[k]) + stress_working(sigma[4 + k], d_cell)
-            self._gradient_coupling(conv, diff, src_m, src, TEMP, row, slope, q0, interior)
+        slope_a = stress_working(sigma[6:], d_cell) - production
+        src_m[TEMP, A_ROWS] += slope_a
+        src[TEMP] -= np.sum(slope_a * q0[A_ROWS], axis=0)
+        # Newton in the velocity gradients (coupled below, with Eq. 10's)
+        working_slopes = [stress_working(sigma[0], d_units[k])
+                          + stress_working(sigma[4 + k], d_cell)
+                          for k in range(len(VELOCITY_ROWS))]
 
         # -- orientation (Eq. 10) -----------------------------------------------------
         rate, jac, rate_slopes = self._orientation_linearisation(a5, grad, temp, psi)
-        for i in range(5):
-            row = A_ROWS.start + i
-            diff[row, row] += self.orientation_diffusivity  # optional D_A (all faces)
-            conv[row, row] += vy_f * interior
-            src_m[row, row] += g.divergence(vy_f * interior)
-            src_m[A_ROWS.start:A_ROWS.stop, row] += jac[:, i]
+        a_idx = np.arange(A_ROWS.start, A_ROWS.stop)
+        diff[a_idx, a_idx] += self.orientation_diffusivity  # optional D_A (all faces)
+        conv[a_idx, a_idx] += vy_f * interior
+        src_m[a_idx, a_idx] += g.divergence(vy_f * interior)
+        src_m[A_ROWS, A_ROWS] += jac
         src[A_ROWS] += rate - np.einsum("ijn,jn->in", jac, a5)
         # Newton in T (relaxation ~ T^(1/2)), nu (psi(nu)) and L (the rate is linear in L)
         d_rate_d_temp = -0.5 * psi * np.sqrt(temp) / m.diameter / temp * (
@@ -537,19 +540,20 @@ class Engine:
                   for sgn in (1.0, -1.0)]
         d_rate_d_nu = -(psi_pm[0] - psi_pm[1]) / (2 * H_NU) * np.sqrt(temp) / m.diameter * (
             a5 - ISOTROPIC[:, None])
-        for i in range(5):
-            row = A_ROWS.start + i
-            self._local_coupling(src_m, src, row, TEMP, d_rate_d_temp[i], q0)
-            self._local_coupling(src_m, src, row, NU, d_rate_d_nu[i], q0)
-        for col, d_rate in zip(VELOCITY_ROWS, rate_slopes, strict=True):
-            self._gradient_coupling(conv, diff, src_m, src, A_ROWS, col, d_rate, q0, interior)
+        self._local_coupling(src_m, src, A_ROWS, TEMP, d_rate_d_temp, q0)
+        self._local_coupling(src_m, src, A_ROWS, NU, d_rate_d_nu, q0)
+        # the velocity-gradient couplings of the production and Eq. 10 (rows T, A)
+        for col, slope_t, d_rate in zip(VELOCITY_ROWS, working_slopes, rate_slopes,
+                                        strict=True):
+            self._gradient_coupling(conv, diff, src_m, src, slice(TEMP, A_ROWS.stop), col,
+                                    np.concatenate([slope_t[None], d_rate]), q0, interior)
 
         # -- Newton of the convective derivatives in the transporting flux ---------------
         # momentum and energy are carried by the mass flux rho (nu v_y + F), A by v_y
-        for rows, factor in ((VX, 1.0), (VY, 1.0), (TEMP, 1.5)):
-            for col, slope_f in ((VY, rho * nu_f), (NU, rho * vy_f)):
-                self._convective_coupling(conv, diff, src_m, src, rows, col,
-                                          factor * slope_f * interior, q0)
+        carried = slice(VX, TEMP + 1)  # v_x, v_y and T, with weights 1, 1 and 3/2
+        weight = np.array([1.0, 1.0, 1.5])[:, None] * interior
+        for col, slope_f in ((VY, rho * nu_f), (NU, rho * vy_f)):
+            self._convective_coupling(conv, diff, src_m, src, carried, col, weight * slope_f, q0)
         self._convective_coupling(conv, diff, src_m, src, A_ROWS, VY, interior, q0)
 
         # -- Newton in nu of the inertia rho nu dq/dt -----------------------------------
@@ -559,15 +563,14 @@ class Engine:
                 self._local_coupling(src_m, src, row, NU, -trans[row] / nu * rate_old, q0)
 
         # -- walls (Johnson-Jackson traction and energy flux, per unit volume) -------
-        # Newton in the wall cell's nu, v_x and T: central differences of the
+        # Newton in the wall cell's nu, v_x, T and A: one-sided differences of the
         # closures, all perturbed states evaluated as one batch
+        columns = list(WALL_NEWTON_COLUMNS)
         for row, total in ((VX, wall_batch.momentum(batch)), (TEMP, wall_batch.energy(batch))):
             for side, cell in ((0, 0), (1, n - 1)):
                 src[row, cell] += total[side, 0]
-                for k, col in enumerate(WALL_NEWTON_COLUMNS):
-                    slope = (total[side, 2 * k + 1] - total[side, 2 * k + 2]) / (
-                        2.0 * steps[k, side])
-                    self._local_coupling(src_m, src, row, col, slope, q0, cell)
+                slopes = (total[side, 1:] - total[side, 0]) / steps[:, side]
+                self._local_couplings(src_m, src, row, columns, slopes, q0, cell)
 
         if self.source is not None:
             src += self.source(t_new, g.y)
@@ -602,6 +605,12 @@ class Engine:
                                  -normal * rho * temp[cell] * dpf[cell] / g.dy, q0, cell)
             # linear extrapolation p_w = p_P + n (dy/2) G_P: second order at the wall
             src_m[row, DPDY, cell] -= 0.5
+
+    def _local_couplings(self, src_m, src, row, cols, slopes, q0, cell):
+        """:meth:`_local_coupling` for several columns ``cols`` at one cell; ``slopes``
+        (..., len(cols)), the leading axes those of ``row``."""
+        src_m[row, cols, cell] += slopes
+        src[row, cell] -= slopes @ q0[cols, cell]
 
     def _local_coupling(self, src_m, src, row, col, slope, q0, cell=slice(None)):
         """Make a cell source ``slope * q_col`` implicit (deferred correction)."""
@@ -663,12 +672,12 @@ class Engine:
                                  cell)
             # the source is on the right-hand side: its coupling enters the left with a minus
             target[..., face] = -(slope[..., cell] * d_nb - generic)
-            if col == VX:  # v_w of a Johnson-Jackson wall moves with the wall cell's state
-                for k, other in enumerate(WALL_NEWTON_COLUMNS):
-                    d_wall = self._slip_slopes[k, side]
-                    if other != VX and d_wall != 0.0:
-                        self._local_coupling(src_m, src, row, other, slope[..., cell] * sign
-                                             * (-4.0 / (3.0 * g.dy)) * d_wall, q0, cell)
+            if col == VX and np.any(self._slip_slopes[:, side]):
+                # v_w of a Johnson-Jackson wall moves with the wall cell's state
+                others = [k for k, c in enumerate(WALL_NEWTON_COLUMNS) if c != VX]
+                d_grad = sign * (-4.0 / (3.0 * g.dy)) * self._slip_slopes[others, side]
+                self._local_couplings(src_m, src, row, [WALL_NEWTON_COLUMNS[k] for k in others],
+                                      np.multiply.outer(slope[..., cell], d_grad), q0, cell)
         self._face_pair_coupling(conv, diff, src_m, src, row, col, alpha, beta, q0)
 
     def _wall_gradient_weights(self, row, side):
@@ -694,8 +703,8 @@ class Engine:
         q_f = g.face_average(q)
         lower = np.zeros(np.shape(q_f))  # the cell below each face, through that face
         upper = np.zeros(np.shape(q_f))  # the cell above it
-        lower[..., 1:-1] = slope_f[1:-1] * (q_f[..., 1:-1] - q[..., :-1]) / (2.0 * g.dy)
-        upper[..., 1:-1] = -slope_f[1:-1] * (q_f[..., 1:-1] - q[..., 1:]) / (2.0 * g.dy)
+        lower[..., 1:-1] = slope_f[..., 1:-1] * (q_f[..., 1:-1] - q[..., :-1]) / (2.0 * g.dy)
+        upper[..., 1:-1] = -slope_f[..., 1:-1] * (q_f[..., 1:-1] - q[..., 1:]) / (2.0 * g.dy)
         own = lower[..., 1:] + upper[..., :-1]
         self._local_coupling(src_m, src, row, col, -own, q0)
         self._face_pair_coupling(conv, diff, src_m, src, row, col, lower, upper, q0)
@@ -746,18 +755,17 @@ class Engine:
         self.q.setValue(q1)
 
     def _wall_batch(self, q0):
-        """Wall-cell states (NF, 2, 1 + 2 k): q0, then q0 -/+ h in each of the k
-        WALL_NEWTON_COLUMNS.
+        """Wall-cell states (NF, 2, 1 + k): q0, then q0 + h in each of the k
+        WALL_NEWTON_COLUMNS (one-sided differences: the slopes only steer Newton).
 
         Returns the batch and the steps h (k, 2) per column and wall.
         """
         wall_q = q0[:, [0, -1]]
-        batch = np.repeat(wall_q[:, :, None], 1 + 2 * len(WALL_NEWTON_COLUMNS), axis=2)
+        batch = np.repeat(wall_q[:, :, None], 1 + len(WALL_NEWTON_COLUMNS), axis=2)
         steps = np.empty((len(WALL_NEWTON_COLUMNS), 2))
         for k, col in enumerate(WALL_NEWTON_COLUMNS):
-            steps[k] = 1e-6 * np.maximum(np.abs(wall_q[col]), 1e-3 * self._scale_hint[col])
-            batch[col, :, 2 * k + 1] += steps[k]
-            batch[col, :, 2 * k + 2] -= steps[k]
+            steps[k] = 1e-7 * np.maximum(np.abs(wall_q[col]), 1e-3 * self._scale_hint[col])
+            batch[col, :, k + 1] += steps[k]
         return batch, steps
 
     def _wall_closures(self, wall_q):
