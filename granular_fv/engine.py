@@ -444,7 +444,7 @@ class Engine:
             self._local_couplings(src_m, src, velocities, free, inflow, q0, cell)
         # pressure: -dp/dy; the same discrete gradient defines the auxiliary row G
         for row in (VY, DPDY):
-            self._pressure_gradient(conv, src_m, src, row, q0, pf, dpf, interior)
+            self._pressure_gradient(conv, diff, src_m, src, row, q0, pf, dpf, interior)
         src_m[DPDY, DPDY] += 1.0
         trans[DPDY] = 0.0
         # free-slip / Johnson-Jackson walls: no viscous cross flux through the wall
@@ -585,20 +585,22 @@ class Engine:
                 "production": production, "dissipation": dissipation, "wall": wall,
                 "mass_flux": mass_flux_f / rho}
 
-    def _pressure_gradient(self, conv, src_m, src, row, q0, pf, dpf, interior):
+    def _pressure_gradient(self, conv, diff, src_m, src, row, q0, pf, dpf, interior):
         """Add +dp/dy (p = rho_p pf(nu) T) to the left-hand side of ``row``.
 
-        Interior faces carry the mean of the two cell pressures, linearised as
-        ``rho pf(nu0)_f T_f + p_nu,f (nu_f - nu0_f)``; wall faces carry the wall
-        cell's pressure extrapolated with the unknown G = dp/dy, implicit in T,
-        nu and G.  ``pf`` and ``dpf`` are p/(rho_p T) and its nu-derivative at q0.
+        Interior faces carry ``(rho pf)_f T_f``, the product of the face means,
+        linear in T and linearised in the nu of its two cells (Newton, one
+        weight per cell); wall faces carry the wall cell's pressure extrapolated
+        with the unknown G = dp/dy, implicit in T, nu and G.  ``pf`` and ``dpf``
+        are p/(rho_p T) and its nu-derivative at q0.
         """
         g, n = self.geometry, self.geometry.n
-        rho, nu, temp = self.material.density, q0[NU], q0[TEMP]
-        p_nu_f = g.face_average(rho * temp * dpf) * interior
+        rho, temp = self.material.density, q0[TEMP]
         conv[row, TEMP] += g.face_average(rho * pf) * interior
-        conv[row, NU] += p_nu_f
-        src[row] += g.divergence(p_nu_f * g.face_average(nu))
+        temp_f = g.face_average(temp)
+        weight = 0.5 * rho * dpf  # d(rho pf)_f / d nu of either cell
+        self._pair_flux_coupling(conv, diff, src, row, NU, weight[:-1] * temp_f[1:-1],
+                                 weight[1:] * temp_f[1:-1], q0)
         for cell, normal in ((0, -1.0), (n - 1, 1.0)):
             src_m[row, TEMP, cell] -= normal * rho * pf[cell] / g.dy
             self._local_coupling(src_m, src, row, NU,
@@ -629,6 +631,21 @@ class Engine:
                 if self.wall_value(row, side) is not None:
                     out[side, k] = (qf[row, -side] - q0[row, cell]) / (0.5 * g.dy)
         return out
+
+    def _pair_flux_coupling(self, conv, diff, src, row, col, lower, upper, q0):
+        """Make the interior face flux ``lower_f q_L + upper_f q_R`` (left-hand side;
+        lower, upper (n-1,) on the interior faces) implicit, keeping its value.
+
+        Unequal weights are a central convection coefficient (lower + upper) and a
+        diffusion coefficient dy (lower - upper)/2 on the same face; the same
+        flux at q0 is the explicit source (deferred correction).
+        """
+        g = self.geometry
+        conv[row, col, 1:-1] += lower + upper
+        diff[row, col, 1:-1] += 0.5 * g.dy * (lower - upper)
+        flux = np.zeros(g.n + 1)
+        flux[1:-1] = lower * q0[col, :-1] + upper * q0[col, 1:]
+        src[row] += g.divergence(flux)
 
     def _flux_coupling(self, conv, src, row, col, slope_f, q0, interior):
         """Make a face flux ``slope_f * q_col,f`` (left-hand side) implicit, keeping its value.

@@ -4,9 +4,10 @@ With deferred correction a converged sweep solves the nonlinear discrete
 equations whatever the matrix; the matrix only sets how fast sweeps converge.
 Newton couplings must therefore be close to the true Jacobian: here every
 (row field, column field) block agrees with central differences of the
-residual to 15 % of the largest entry of its row field (the pressure smoothing
-of the G row is lagged), all others to 3 %, and the exact couplings to
-round-off.
+residual to 3 % of the largest entry of its row field (what remains
+approximate: the flux form of the velocity-gradient couplings away from the
+walls, O(dy slope'/slope), and the smoothing coefficient's dependence on nu and
+T), and the exact couplings to round-off.
 """
 
 import numpy as np
@@ -49,9 +50,7 @@ def test_matrix_is_the_jacobian_up_to_lagged_couplings():
         rows = slice(i * n, (i + 1) * n)
         for j, col in enumerate(ENGINE_FIELDS):
             worst[row, col] = error[rows, j * n:(j + 1) * n].max() / size[rows].max()
-    assert max(worst.values()) < 0.15, sorted(worst.items(), key=lambda kv: -kv[1])[:5]
-    # only the pressure smoothing's coupling (G row) is lagged by more than a few per cent
-    assert max(v for k, v in worst.items() if k[0] != "dpdy") < 0.03
+    assert max(worst.values()) < 0.03, sorted(worst.items(), key=lambda kv: -kv[1])[:5]
     # exact couplings: the viscous momentum flux in v_x, the mass flux in v_y
     for pair in (("vx", "vx"), ("vy", "vx"), ("nu", "vy")):
         assert worst[pair] < 1e-6, (pair, worst[pair])
