@@ -56,9 +56,7 @@ Writes bench/results/coupling.json.  Takes under a minute on two cores.
 from __future__ import annotations
 
 import datetime
-import json
 import os
-import platform
 import time
 from pathlib import Path
 
@@ -68,10 +66,9 @@ for _threads in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
 
 import fipy  # noqa: E402
 import numpy as np  # noqa: E402
-import scipy  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
+from common import best_time, machine, write_results  # noqa: E402
 
-import granular_fv  # noqa: E402
 from granular_fv.fipy_terms import (  # noqa: E402
     CoupledCentralConvectionTerm,
     FullyImplicitSourceTerm,
@@ -238,16 +235,6 @@ class AmpersandSystem:
 
 # -- measurements -----------------------------------------------------------------
 
-def best_time(func, repeat: int) -> float:
-    """Smallest wall time of ``repeat`` calls [s]."""
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        func()
-        times.append(time.perf_counter() - start)
-    return min(times)
-
-
 def timed_sweeps(system, sets: list[dict[str, np.ndarray]], repeat: int) -> float:
     """Best wall time [s] of setValue on all coefficients + one sweep; the sets alternate."""
     counter = iter(range(1, 10**9))
@@ -340,7 +327,7 @@ def print_table(rows: list[dict]) -> None:
 
 
 def main() -> None:
-    load = os.getloadavg()
+    machine_at_start = machine()
     wall_start = time.perf_counter()
     rows, skipped = [], []
     projected = 0.0
@@ -374,14 +361,7 @@ def main() -> None:
         "what": "wall time per coupled sweep: one vector CellVariable (elementshape=(9,)) vs "
                 "nine scalar CellVariables coupled with &, and bare splu of the same matrix",
         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
-        "machine": {"platform": platform.platform(), "processor": platform.machine(),
-                    "cpu_count": os.cpu_count(), "python": platform.python_version(),
-                    "fipy": fipy.__version__, "numpy": np.__version__,
-                    "scipy": scipy.__version__, "granular_fv": granular_fv.__version__,
-                    "fipy_solver_suite": fipy.solvers.solver_suite,
-                    "openblas_num_threads": os.environ["OPENBLAS_NUM_THREADS"],
-                    "omp_num_threads": os.environ["OMP_NUM_THREADS"]},
-        "load_average_at_start": list(load),
+        "machine": machine_at_start,
         "system": {"fields": NF, "dt": DT, "mesh": "Grid1D, Lx = 1",
                    "terms": ["TransientTerm, diagonal (9,) per cell",
                              "FullyImplicitSourceTerm, dense (9, 9) per cell",
@@ -407,9 +387,7 @@ def main() -> None:
         "total_run_s": total,
         "rows": rows,
     }
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps(result, indent=1) + "\n")
-    print(f"wrote {OUT}")
+    write_results(OUT, result)
 
 
 if __name__ == "__main__":

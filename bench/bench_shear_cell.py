@@ -16,15 +16,11 @@ Writes bench/results/shear_cell.json.
 from __future__ import annotations
 
 import datetime
-import json
-import os
-import platform
 import time
 from pathlib import Path
 
-import fipy
 import numpy as np
-import scipy
+from common import best_time, machine, write_results
 from scipy.sparse.linalg import splu
 
 from granular_fv import load_case
@@ -32,16 +28,6 @@ from granular_fv.simulation import simulation_from_case
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "shear_cell.json"
-
-
-def best_of(fn, repeats: int = 5) -> float:
-    """Smallest wall time of ``repeats`` calls [s]."""
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def time_to_steady(case_name: str, ny: int = 200) -> dict:
@@ -86,10 +72,10 @@ def sweep_costs(ny: int, assembly: str = "block") -> dict:
         splu(matrix).solve(rhs)
 
     repeats = 20 if ny <= 800 else 5
-    t_assemble = best_of(assemble, repeats)
-    t_build = best_of(build, repeats)
-    t_sweep = best_of(sweep, repeats)
-    t_solve = best_of(bare_solve, repeats)
+    t_assemble = best_time(assemble, repeats)
+    t_build = best_time(build, repeats)
+    t_sweep = best_time(sweep, repeats)
+    t_solve = best_time(bare_solve, repeats)
     return {"ny": ny, "assembly": assembly, "unknowns": int(matrix.shape[0]),
             "nnz": int(matrix.nnz), "assemble_ms": 1e3 * t_assemble,
             "matrix_build_ms": 1e3 * t_build, "sweep_ms": 1e3 * t_sweep,
@@ -109,9 +95,8 @@ def step_cost(ny: int, steps: int = 5) -> dict:
 
 
 def main() -> None:
-    out = {"date": datetime.date.today().isoformat(), "platform": platform.platform(),
-           "cpu_count": os.cpu_count(), "python": platform.python_version(),
-           "fipy": fipy.__version__, "numpy": np.__version__, "scipy": scipy.__version__}
+    out = {"command": "python bench/bench_shear_cell.py",
+           "date": datetime.date.today().isoformat(), "machine": machine()}
     out["time_to_steady"] = [time_to_steady(c) for c in ("shear_cell", "shear_cell_adiabatic")]
     for r in out["time_to_steady"]:
         print(f"{r['case']:22s} ny={r['ny']}: {r['status']} after {r['steps']} steps "
@@ -129,9 +114,7 @@ def main() -> None:
     for r in out["step_cost"]:
         print(f"ny={r['ny']:5d}: {r['ms_per_step']:8.1f} ms/step, "
               f"{r['sweeps_per_step']:.1f} sweeps/step")
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(out, indent=1))
-    print(f"wrote {RESULTS}")
+    write_results(RESULTS, out)
 
 
 if __name__ == "__main__":

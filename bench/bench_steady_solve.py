@@ -19,16 +19,12 @@ under 5 ms per point.  Writes bench/results/steady_solve.json.
 from __future__ import annotations
 
 import datetime
-import json
-import os
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
-import scipy
+from common import machine, write_results
 
-import granular_fv
 from granular_fv.homogeneous import HomogeneousShear
 from granular_fv.material import Material
 from granular_fv.orientation import OrientationParameters
@@ -67,7 +63,7 @@ def summary(ms: np.ndarray) -> dict:
 
 def main() -> None:
     np.seterr(all="raise", under="ignore")  # as in the tests: no silent NaN
-    load = os.getloadavg()
+    machine_at_start = machine()
     problem(0.4, 0.4, 0.95, "balance").steady_state()  # import/JIT-free warm-up
     groups = {}
     for e in RESTITUTION:
@@ -92,11 +88,7 @@ def main() -> None:
         "command": "python bench/bench_steady_solve.py",
         "what": "HomogeneousShear.steady_state wall time per state point",
         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
-        "machine": {"platform": platform.platform(), "processor": platform.machine(),
-                    "cpu_count": os.cpu_count(), "python": platform.python_version(),
-                    "numpy": np.__version__, "scipy": scipy.__version__,
-                    "granular_fv": granular_fv.__version__},
-        "load_average_at_start": list(load),
+        "machine": machine_at_start,
         "grid": {"nu": NU.tolist(), "aspect_ratio": ASPECT.tolist(),
                  "restitution": list(RESTITUTION), "modes": list(MODES),
                  "prescribed_tstar": 1.0, "shear_rate": 100.0, "diameter": 1e-3,
@@ -106,9 +98,8 @@ def main() -> None:
         "meets_target": worst_mean < TARGET_MS,
         "groups": groups,
     }
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps(result, indent=1) + "\n")
-    print(f"worst group mean {worst_mean:.2f} ms (target < {TARGET_MS} ms); wrote {OUT}")
+    print(f"worst group mean {worst_mean:.2f} ms (target < {TARGET_MS} ms)")
+    write_results(OUT, result)
 
 
 if __name__ == "__main__":

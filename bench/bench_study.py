@@ -17,15 +17,13 @@ Every run starts in a fresh directory.  Writes bench/results/study.json.
 from __future__ import annotations
 
 import datetime
-import json
-import os
-import platform
 import tempfile
 import time
 import tomllib
 from pathlib import Path
 
 import pandas as pd
+from common import machine, write_results
 
 from granular_fv.study import execute
 
@@ -86,13 +84,10 @@ def parallel_capacity(n: int = 10_000_000) -> float:
 def main() -> None:
     results = {"command": "python bench/bench_study.py",
                "date": datetime.date.today().isoformat(),
-               "machine": {"cores": os.cpu_count(), "platform": platform.platform(),
-                           "python": platform.python_version(),
-                           "processor": platform.processor() or platform.machine()},
-               "load_average_at_start": os.getloadavg(),
+               "machine": machine(),
                "parallel_capacity_2_processes": parallel_capacity(),
                "workloads": {}}
-    print(f"load average {results['load_average_at_start']}, parallel capacity of 2 "
+    print(f"load average {results['machine']['load_average']}, parallel capacity of 2 "
           f"processes = {results['parallel_capacity_2_processes']:.2f}")
     for name, repeat in (("transient", 1), ("steady", 3)):
         raw = workload(name)
@@ -105,9 +100,7 @@ def main() -> None:
                   f"{r['wall_s']:.2f} s = {r['points_per_s']:.2f} points/s")
         print(f"{name:9s} speed-up 2 workers / 1 worker = {speedup:.2f}")
     out = ROOT / "bench" / "results" / "study.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=1))
-    print(f"wrote {out}")
+    write_results(out, results)
 
 
 if __name__ == "__main__":
