@@ -105,10 +105,15 @@ def test_existing_output_not_overwritten(run_file):
     ("grid.ny=2.5", "grid.ny"),
 ])
 def test_invalid_input_exit_2(tmp_path, override, key):
+    assert_rejected(tmp_path, CASE, override, key)
+
+
+def assert_rejected(tmp_path, case, override, key):
+    """Exit code 2, the file and the key named, no output written."""
     out = tmp_path / "x.h5"
-    res = cli("run", CASE, "-o", out, "--set", override)
+    res = cli("run", case, "-o", out, "--set", override)
     assert res.returncode == 2, res.stderr
-    assert key in res.stderr and str(CASE) in res.stderr
+    assert key in res.stderr and str(case) in res.stderr
     assert not out.exists()
 
 
@@ -152,9 +157,4 @@ def test_trace_not_one_rejected(tmp_path):
     ('solver.assembly="fast"', "solver.assembly"),
 ])
 def test_invalid_shear_cell_input_exit_2(tmp_path, override, key):
-    case = CASES / "shear_cell.toml"
-    out = tmp_path / "x.h5"
-    res = cli("run", case, "-o", out, "--set", override)
-    assert res.returncode == 2, res.stderr
-    assert key in res.stderr and str(case) in res.stderr
-    assert not out.exists()
+    assert_rejected(tmp_path, CASES / "shear_cell.toml", override, key)
