@@ -825,7 +825,7 @@ class Engine:
                 tau[face] = op["wall"].traction[side]
         return tau
 
-    def wall_diagnostics(self, q: np.ndarray) -> dict[str, np.ndarray]:
+    def wall_diagnostics(self, q: np.ndarray, op: dict | None = None) -> dict[str, np.ndarray]:
         """What the walls see, each (2,) for (bottom, top).
 
         ``slip_velocity`` v_x - U_w on the wall face [m/s]; ``shear_stress``
@@ -835,10 +835,11 @@ class Engine:
         half cell [Pa]; ``temperature`` T on the wall face [m^2/s^2];
         ``energy_flux`` the flux of fluctuation energy from the wall into the
         flow [W/m^2] (0 at adiabatic walls, the Johnson-Jackson flux, or the
-        conduction through the half cell at fixed-T walls).
+        conduction through the half cell at fixed-T walls).  ``op`` is
+        :meth:`assemble`'s result at q (computed when not given).
         """
         g, m = self.geometry, self.material
-        op = self.assemble(q, 0.0)
+        op = self.assemble(q, 0.0) if op is None else op
         qf, k = op["face_state"], op["viscous"]
         faces, cells = (0, g.n), (0, g.n - 1)
         pressure = closures.pressure(q[NU], q[TEMP], m)

@@ -80,28 +80,28 @@ class Simulation:
 
     # -- output ------------------------------------------------------------
 
-    def fields(self, q: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """State and derived fields (each (n,)) for snapshots."""
+    def snapshot(self, q: np.ndarray | None = None):
+        """State and derived fields (each (n,)) and wall quantities (each (2,)) for
+        snapshots, from one evaluation of the discrete operator."""
         e = self.engine
         q = e.state if q is None else q
         op = e.assemble(q, self.time)
         out = {name: q[k] for k, name in enumerate(ENGINE_FIELDS)}
         out.update(derived_fields(q[NU], q[TEMP], q[A_ROWS].T, op["grad"], e.material,
                                   self.shear_rate))
-        return out
+        return out, e.wall_diagnostics(q, op)
 
     def write(self) -> None:
         if self.writer is None:
             return
-        fields = self.fields()
+        fields, walls = self.snapshot()
         negative = fields["production"] < 0
         if np.any(negative):  # possible for alpha > 1/2 in extension-dominated flow
             y = self.engine.geometry.y[negative]
             log.warning("t = %.6g s: stress working -sigma:D < 0 in %d cells (y = %.4g .. "
                         "%.4g m), min %.3g W/m^3", self.time, int(negative.sum()), y.min(),
                         y.max(), float(fields["production"].min()))
-        self.writer.write(self.time, self.step, self.dt, fields,
-                          self.engine.wall_diagnostics(self.engine.state))
+        self.writer.write(self.time, self.step, self.dt, fields, walls)
 
     # -- loop ----------------------------------------------------------------
 
@@ -293,8 +293,9 @@ def run_engine_case(case: Case, path: Path, restart: bool = False,
     sim.writer = writer
     with writer:
         status = sim.run(write_initial=not restart)
-        final = {k: float(np.mean(v)) for k, v in sim.fields().items()}
-        final.update(wall_outputs(sim.engine.wall_diagnostics(sim.engine.state)))
+        fields, walls = sim.snapshot()
+        final = {k: float(np.mean(v)) for k, v in fields.items()}
+        final.update(wall_outputs(walls))
     final["rate"] = sim.rate
     final["max_mass_correction"] = sim.engine.max_mass_correction
     return RunResult(path, status, sim.time, sim.step, final)
