@@ -2,8 +2,9 @@
 
 A wall is one :class:`WallCondition`; the case file's ``[walls]`` section
 gives the same condition at both walls of the shear cell, each with its own
-wall velocity.  Dirichlet data (no-slip velocity, fixed temperature, v_y = 0)
-become FiPy constraints in :class:`granular_fv.engine.Engine`; the flux
+wall velocity.  Dirichlet data (no-slip velocity, fixed temperature, fixed A,
+v_y = 0) become the wall-face values of :class:`granular_fv.engine.Engine`'s
+system (FiPy constraints in its generic assembly); the flux
 conditions (Johnson & Jackson 1987) become implicit and explicit sources in
 the wall cells, computed here:
 

@@ -38,7 +38,8 @@ class FullyImplicitSourceTerm(fipy.ImplicitSourceTerm):
 
 
 class CoupledCentralConvectionTerm(fipy.CentralDifferenceConvectionTerm):
-    """Central convection ``div(c_ij var_j)`` with the constraint RHS summed over
+    """Central convection ``div(c_ij var_j)`` with the constraint RHS summed over j.
+
     FiPy 4.0.3 supports a coupled (vector-variable) convection coefficient in
     1D only: for dim > 1 it broadcasts the face projections against the wrong
     axes.  :class:`BlockFiniteVolumeTerm` has no such limit.
