@@ -120,7 +120,6 @@ class Geometry1D:
         self.height = height
         self.dy = height / ny
         self.y = (np.arange(ny) + 0.5) * self.dy
-        self.y_faces = np.arange(ny + 1) * self.dy
 
     def face_average(self, cell: np.ndarray, bottom=None, top=None) -> np.ndarray:
         """Face values (..., n+1): interior arithmetic means; walls: given or cell value."""
@@ -154,6 +153,8 @@ class Engine:
                  source: Callable[[float, np.ndarray], np.ndarray] | None = None,
                  prescribed_temperature: float | None = None,
                  orientation_diffusivity: float = 0.0, density_gradient_flux: bool = False):
+        if prescribed_temperature is not None:  # the wall energy conditions do not apply
+            walls = tuple(dataclasses.replace(w, temperature="adiabatic") for w in walls)
         self.material = material
         self.orientation = orientation
         self.geometry = Geometry1D(ny, height)
@@ -167,9 +168,6 @@ class Engine:
         # optional extensions (SPEC 3.1, 3.3): D_A of Eq. 10, the -mu grad nu heat flux
         self.orientation_diffusivity = float(orientation_diffusivity)
         self.density_gradient_flux = bool(density_gradient_flux)
-        if prescribed_temperature is not None:
-            walls = tuple(dataclasses.replace(w, temperature="adiabatic") for w in walls)
-            self.walls = walls
         self.phi = float(orientation.alignment(material.aspect_ratio))
         # magnitudes for finite-difference steps: nu, v, T
         self._scale_hint = np.ones(NF)
@@ -179,23 +177,22 @@ class Engine:
         # d v_w/d q_col (WALL_NEWTON_COLUMNS, 2) in the wall cells, refreshed by assemble()
         self._slip_slopes = np.zeros((len(WALL_NEWTON_COLUMNS), 2))
         self.mesh = fipy.Grid1D(nx=ny, dx=self.geometry.dy)
-        n, nf = ny, ny + 1
         self.q = fipy.CellVariable(mesh=self.mesh, elementshape=(NF,), value=0.0, hasOld=True)
         self.solver = linear_solver()
-        mask, value = self._dirichlet_data(nf)
+        mask, value = self._dirichlet_data(ny + 1)
         if sweep.assembly == "block":
             self.equation = BlockFiniteVolumeTerm(self.mesh, NF, mask, value)
         elif sweep.assembly == "terms":
             self.equation = self._generic_equation(mask, value)
         else:
             raise ValueError(f"assembly must be 'block' or 'terms', not {sweep.assembly!r}")
-        self._shape = (n, nf)
 
     # -- boundary constraints ----------------------------------------------
 
     def _dirichlet_data(self, nf: int):
-        """Mask and values (NF, nf) of the Dirichlet data on the wall faces:
-        v_y = 0 on walls, v_x at no-slip walls, T at fixed-T walls."""
+        """Mask and values (NF, nf) of the Dirichlet data on the wall faces
+        (:meth:`wall_value`: v_y = 0, v_x at no-slip walls, T at fixed-T walls, A at
+        fixed-orientation walls with orientational diffusion)."""
         mask, value = np.zeros((NF, nf), bool), np.zeros((NF, nf))
         for side, face in ((0, 0), (1, nf - 1)):
             for row in range(NF):
@@ -329,7 +326,8 @@ class Engine:
         return eta * shape + lam * np.multiply.outer(blam, np.ones(np.shape(nu)))
 
     def _viscous_derivatives(self, qf, k_face):
-        """dK/d q_col (2, 2, n+1) at the face states qf for nu, T and the five A components.
+        """The columns (nu, T, the five A components) and dK/d q_col (cols, 2, 2, n+1) at
+        the face states qf.
 
         Exact in A (K is affine in A) and T (K scales with T^(1/2)); a central
         difference in nu, both states evaluated as one batch.
@@ -340,10 +338,9 @@ class Engine:
         pm = np.array([H_NU, -H_NU])[:, None]
         k_pm = self.viscous_coefficients(nu + pm, np.broadcast_to(temp, (2,) + temp.shape),
                                          np.broadcast_to(a5[:, None], (5, 2) + temp.shape))
-        out = {NU: (k_pm[:, :, 0] - k_pm[:, :, 1]) / (2.0 * H_NU), TEMP: k_face / (2.0 * temp)}
-        for j in range(5):
-            out[A_ROWS.start + j] = eta * bj[j][..., None]
-        return out
+        cols = [NU, TEMP] + list(range(A_ROWS.start, A_ROWS.stop))
+        return cols, np.concatenate([[(k_pm[:, :, 0] - k_pm[:, :, 1]) / (2.0 * H_NU),
+                                      k_face / (2.0 * temp)], eta * bj[..., None]])
 
     def _orientation_linearisation(self, a5, grad, temperature, psi):
         """Eq. 10 rate R (5, n), its Jacobian dR/da (5, 5, n) and dR/d(dv_k/dy) (2, 5, n).
@@ -370,7 +367,7 @@ class Engine:
         q0 (used for diagnostics and the tests).
         """
         g, m = self.geometry, self.material
-        n, nf = self._shape
+        n, nf = g.n, g.n + 1
         rho = m.density
         nu, temp = q0[NU], q0[TEMP]
         a5 = q0[A_ROWS]
@@ -429,9 +426,7 @@ class Engine:
         # and on the walls (where the face state is the wall cell's)
         dv_f = np.array([g.face_difference(q0[row]) for row in VELOCITY_ROWS])
         wall_dv = self._wall_gradients(q0, qf)
-        derivatives = self._viscous_derivatives(qf, k_face)
-        cols = list(derivatives)
-        dk = np.array([derivatives[c] for c in cols])  # (cols, 2, 2, n+1)
+        cols, dk = self._viscous_derivatives(qf, k_face)  # dk (cols, 2, 2, n+1)
         dsigma = -np.einsum("cikf,kf->icf", dk, dv_f) * interior  # (2, cols, n+1)
         velocities = slice(VX, VY + 1)
         conv[velocities, cols] += dsigma
