@@ -30,6 +30,7 @@ class RunResult:
     time: float  # final simulated time [s]
     steps: int  # steps (snapshots for homogeneous transient runs)
     final: dict = field(default_factory=dict)  # scalar diagnostics of the final state
+    sweeps: int = 0  # nonlinear sweeps of all steps, accepted and cut (engine cases)
 
 
 def default_output(case: Case) -> Path:

@@ -77,6 +77,7 @@ class Simulation:
         self.rate = np.inf  # last scaled rate of change
         self.history: list[tuple[float, int, int, float]] = []  # (t, dt, sweeps, residual)
         self.rejected = 0  # steps retried with a smaller dt
+        self.sweeps = 0  # sweeps of every step tried
 
     # -- output ------------------------------------------------------------
 
@@ -138,6 +139,7 @@ class Simulation:
             old = e.state
             converged, sweeps, residual, _ = e.step(dt_try, self.time + dt_try, self.scales)
             new = e.state
+            self.sweeps += sweeps
             if converged:
                 try:
                     self.check(new, self.time + dt_try, self.step + 1)
@@ -298,4 +300,4 @@ def run_engine_case(case: Case, path: Path, restart: bool = False,
         final.update(wall_outputs(walls))
     final["rate"] = sim.rate
     final["max_mass_correction"] = sim.engine.max_mass_correction
-    return RunResult(path, status, sim.time, sim.step, final)
+    return RunResult(path, status, sim.time, sim.step, final, sim.sweeps)
