@@ -5,7 +5,7 @@ The engine solves its nine fields as one FiPy ``CellVariable`` with
 CellVariables whose equations are coupled with ``&``.  Both give the same
 matrix (field-major unknowns, ``row = field * cells + cell``) and the same
 solution; this benchmark measures what each costs per sweep in FiPy 4.0.3 with
-the scipy ``LinearLUSolver`` (``granular_fv.fipy_terms.linear_solver()``).
+the scipy ``LinearLUSolver`` (``granular_fv.numerics.fipy_terms.linear_solver()``).
 
 Representative system, on ``Grid1D`` with 100, 200, 800 and 3200 cells, dt = 1e-3:
 
@@ -69,7 +69,7 @@ import numpy as np  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
 from common import best_time, machine, write_results  # noqa: E402
 
-from granular_fv.fipy_terms import (  # noqa: E402
+from granular_fv.numerics.fipy_terms import (  # noqa: E402
     CoupledCentralConvectionTerm,
     FullyImplicitSourceTerm,
     linear_solver,
@@ -371,7 +371,7 @@ def main() -> None:
                              "entries (0, 0) and (1, 2)",
                              "explicit source, (9,) per cell"],
                    "constraint": f"value 1 on field {CONSTRAINED_FIELD} at the left face",
-                   "solver": "granular_fv.fipy_terms.linear_solver(): LinearLUSolver, "
+                   "solver": "granular_fv.numerics.fipy_terms.linear_solver(): LinearLUSolver, "
                              "tolerance 1e-12, criterion RHS, iterations 3",
                    "coefficients": f"two random sets (seed {SEED}), alternated sweep by "
                                    "sweep with setValue"},

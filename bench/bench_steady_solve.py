@@ -1,6 +1,6 @@
 """Wall time of the direct homogeneous steady solve per state point.
 
-Times :meth:`granular_fv.homogeneous.HomogeneousShear.steady_state` (MINPACK
+Times :meth:`granular_fv.problems.homogeneous_shear.HomogeneousShear.steady_state` (MINPACK
 hybrd on ``[ln T*, A5]``, short transient only if the first root is invalid)
 over the Fig. 2 fit range: nu = 0.20, 0.22, ..., 0.60 (21 values) x
 r_g = -0.80, -0.75, ..., 0.80 (33 values), fit phi/psi, alpha = 1,
@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 from common import machine, write_results
 
-from granular_fv.homogeneous import HomogeneousShear
-from granular_fv.material import Material
-from granular_fv.orientation import OrientationParameters
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import OrientationParameters
+from granular_fv.problems.homogeneous_shear import HomogeneousShear
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "bench" / "results" / "steady_solve.json"

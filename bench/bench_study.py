@@ -25,7 +25,7 @@ from pathlib import Path
 import pandas as pd
 from common import machine, write_results
 
-from granular_fv.study import execute
+from granular_fv.workflows.study import execute
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "cases" / "study_homogeneous.toml"

@@ -6,9 +6,9 @@ kinetic theory for granular flows of non-spherical, oriented particles"),
 solved as transient finite-volume PDEs with FiPy.
 
 Public API: :func:`load_case`, :func:`run`, :func:`open_snapshots`,
-:class:`Simulation` and the physics modules :mod:`granular_fv.closures`,
-:mod:`granular_fv.orientation`, :mod:`granular_fv.stress`.
-Conventions: :mod:`granular_fv.tensors`.
+:class:`Simulation` and the physics modules :mod:`granular_fv.physics.closures`,
+:mod:`granular_fv.physics.orientation`, :mod:`granular_fv.physics.stress`.
+Conventions: :mod:`granular_fv.physics.tensors`.
 """
 
 __version__ = "0.1.0"
@@ -20,14 +20,14 @@ import os as _os  # noqa: E402
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     _os.environ.setdefault(_var, "1")
 
-from granular_fv.case import Case, CaseError, load_case  # noqa: E402
-from granular_fv.run import run  # noqa: E402
-from granular_fv.snapshots import open_snapshots  # noqa: E402
+from granular_fv.io.case import Case, CaseError, load_case  # noqa: E402
+from granular_fv.io.snapshots import open_snapshots  # noqa: E402
+from granular_fv.workflows.run import run  # noqa: E402
 
 
 def __getattr__(name):
     if name == "Simulation":  # FiPy is imported only when the engine is used
-        from granular_fv.simulation import Simulation
+        from granular_fv.workflows.simulation import Simulation
 
         return Simulation
     raise AttributeError(name)

@@ -1,5 +1,5 @@
 import sys
 
-from granular_fv.cli import main
+from granular_fv.workflows.cli import main
 
 sys.exit(main())

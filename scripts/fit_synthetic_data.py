@@ -18,9 +18,9 @@ import argparse
 import numpy as np
 import pandas as pd
 
-from granular_fv.homogeneous import HomogeneousShear
-from granular_fv.material import Material
-from granular_fv.orientation import OrientationParameters
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import OrientationParameters
+from granular_fv.problems.homogeneous_shear import HomogeneousShear
 
 
 def synthetic_rows(nu_values, r_values, phi, psi, alpha=1.0, restitution=0.95, seed=0,
@@ -55,7 +55,7 @@ def synthetic_rows(nu_values, r_values, phi, psi, alpha=1.0, restitution=0.95, s
 
 
 def main() -> None:
-    from granular_fv.orientation import alignment_parameter_fit, relaxation_parameter_fit
+    from granular_fv.physics.orientation import alignment_parameter_fit, relaxation_parameter_fit
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("output", help="CSV file to write")

@@ -3,7 +3,7 @@
     python scripts/letter_figures.py [--points N]
 
 Steady homogeneous simple shear from
-:meth:`granular_fv.homogeneous.HomogeneousShear.steady_state` for frictionless
+:meth:`granular_fv.problems.homogeneous_shear.HomogeneousShear.steady_state` for frictionless
 cylinders: e_n = 0.95, alpha = 1, nu_c = 0.67, phi and psi from the Fig. 2
 fits, nu from 0.2 to 0.6.  Both temperature modes:
 
@@ -39,9 +39,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from granular_fv import closures  # noqa: E402
-from granular_fv.homogeneous import HomogeneousShear  # noqa: E402
-from granular_fv.material import Material  # noqa: E402
-from granular_fv.orientation import OrientationParameters  # noqa: E402
+from granular_fv.physics.material import Material  # noqa: E402
+from granular_fv.physics.orientation import OrientationParameters  # noqa: E402
+from granular_fv.problems.homogeneous_shear import HomogeneousShear  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "figures"

@@ -23,8 +23,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from granular_fv.case import CaseError  # noqa: E402
-from granular_fv.study import run_study  # noqa: E402
+from granular_fv.io.case import CaseError  # noqa: E402
+from granular_fv.workflows.study import run_study  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "figures"
@@ -83,8 +83,8 @@ def fit_example(path: Path) -> Path:
     sys.path.insert(0, str(ROOT / "scripts"))
     from fit_synthetic_data import synthetic_rows
 
-    from granular_fv.fit import fit_measurements, plot_residuals, report_text
-    from granular_fv.orientation import alignment_parameter_fit, relaxation_parameter_fit
+    from granular_fv.physics.orientation import alignment_parameter_fit, relaxation_parameter_fit
+    from granular_fv.workflows.fit import fit_measurements, plot_residuals, report_text
 
     data = synthetic_rows(np.linspace(0.25, 0.6, 8), [-0.8, -0.6, -0.4, -0.2, 0.2, 0.4, 0.6,
                                                       0.8],

@@ -12,13 +12,13 @@ import pytest
 import scipy.sparse
 
 from granular_fv import load_case
-from granular_fv.fipy_terms import (
+from granular_fv.numerics.fipy_terms import (
     BlockFiniteVolumeTerm,
     CoupledCentralConvectionTerm,
     FullyImplicitSourceTerm,
     linear_solver,
 )
-from granular_fv.simulation import simulation_from_case
+from granular_fv.workflows.simulation import simulation_from_case
 from tests.test_shear_cell import CASES, SMALL
 
 

@@ -7,8 +7,8 @@ import pytest
 from helpers import CASES, cli
 
 from granular_fv import open_snapshots
-from granular_fv.orientation import check_orientation
-from granular_fv.tensors import unpack_orientation
+from granular_fv.physics.orientation import check_orientation
+from granular_fv.physics.tensors import unpack_orientation
 
 CASE_FILES = sorted(p for p in CASES.glob("*.toml") if not p.name.startswith("study_"))
 REDUCED = {"homogeneous_shear": ["run.t_end=0.05"],

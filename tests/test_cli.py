@@ -8,7 +8,7 @@ import pytest
 from helpers import CASES, cli
 
 from granular_fv import load_case, open_snapshots
-from granular_fv.homogeneous import HomogeneousShear
+from granular_fv.problems.homogeneous_shear import HomogeneousShear
 
 CASE = CASES / "homogeneous_shear.toml"
 
@@ -24,7 +24,7 @@ def run_file(tmp_path_factory):
 
 def test_snapshot_layout(run_file):
     with h5py.File(run_file, "r") as f:
-        assert f.attrs["format"] == "granular_fv.snapshots"
+        assert f.attrs["format"] == "granular_fv.io.snapshots"
         assert f.attrs["format_version"] == 1
         assert f.attrs["granular_fv_version"]
         case = json.loads(f.attrs["case"])
@@ -132,7 +132,7 @@ def test_invalid_values_in_file_name_the_file(tmp_path):
 
 
 def test_trace_not_one_rejected(tmp_path):
-    from granular_fv.case import CaseError, validate
+    from granular_fv.io.case import CaseError, validate
 
     raw = {"case": {"kind": "homogeneous_shear"}, "material": {"density": 1.0, "diameter": 1.0},
            "orientation": {"initial": [0.4, 0.4, 0.0, 0.0, 0.0]}}

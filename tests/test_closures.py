@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from granular_fv import closures as c
-from granular_fv.material import Material
+from granular_fv.physics import closures as c
+from granular_fv.physics.material import Material
 
 E = 0.95
 

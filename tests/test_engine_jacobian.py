@@ -14,8 +14,8 @@ import numpy as np
 from helpers import CASES
 
 from granular_fv import load_case
-from granular_fv.fields import ENGINE_FIELDS, NF
-from granular_fv.simulation import simulation_from_case
+from granular_fv.numerics.fields import ENGINE_FIELDS, NF
+from granular_fv.workflows.simulation import simulation_from_case
 
 
 def residual_and_matrix(engine, x, dt):

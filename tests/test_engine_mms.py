@@ -12,8 +12,8 @@ docs/numerics.md.
 
 import numpy as np
 
-from granular_fv.fields import FIELDS
-from granular_fv.manufactured import ManufacturedState, steady_errors, transient_state
+from granular_fv.numerics.fields import FIELDS
+from granular_fv.workflows.manufactured import ManufacturedState, steady_errors, transient_state
 
 PRIMARY = [FIELDS.index(n) for n in ("nu", "vx", "vy", "T")]
 

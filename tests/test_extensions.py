@@ -8,17 +8,18 @@ import numpy as np
 import pytest
 from helpers import CASES
 
-from granular_fv import closures, load_case
-from granular_fv.boundaries import WallCondition
-from granular_fv.case import CaseError
-from granular_fv.engine import Engine
-from granular_fv.fields import A_ROWS, DPDY, NF, NU, TEMP
-from granular_fv.material import Material
-from granular_fv.orientation import OrientationParameters
-from granular_fv.run import run
-from granular_fv.simulation import simulation_from_case
-from granular_fv.snapshots import open_snapshots
-from granular_fv.tensors import ISOTROPIC
+from granular_fv import load_case
+from granular_fv.io.case import CaseError
+from granular_fv.io.snapshots import open_snapshots
+from granular_fv.model.boundaries import WallCondition
+from granular_fv.model.engine import Engine
+from granular_fv.numerics.fields import A_ROWS, DPDY, NF, NU, TEMP
+from granular_fv.physics import closures
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import OrientationParameters
+from granular_fv.physics.tensors import ISOTROPIC
+from granular_fv.workflows.run import run
+from granular_fv.workflows.simulation import simulation_from_case
 
 MATERIAL = Material(2500.0, 1e-3, 0.9, 0.5, 0.8, 0.67)
 

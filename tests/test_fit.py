@@ -1,7 +1,7 @@
 """Calibration of phi, psi, alpha: synthetic data from the model plus noise.
 
 The data come from scripts/fit_synthetic_data.py, which uses the model's own
-steady homogeneous solver (granular_fv.homogeneous), not the fit module's
+steady homogeneous solver (granular_fv.problems.homogeneous_shear), not the fit module's
 batched solve.
 """
 
@@ -14,16 +14,16 @@ import pytest
 from helpers import ROOT, cli
 
 from granular_fv.errors import InputError
-from granular_fv.fit import (
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import OrientationParameters
+from granular_fv.problems.homogeneous_shear import HomogeneousShear
+from granular_fv.workflows.fit import (
     alignment_parameter_form,
     fit_measurements,
     read_measurements,
     relaxation_parameter_form,
     steady_orientation,
 )
-from granular_fv.homogeneous import HomogeneousShear
-from granular_fv.material import Material
-from granular_fv.orientation import OrientationParameters
 
 sys.path.insert(0, str(ROOT / "scripts"))
 from fit_synthetic_data import synthetic_rows  # noqa: E402

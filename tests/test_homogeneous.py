@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from granular_fv import closures
-from granular_fv.homogeneous import ISOTROPIC, HomogeneousShear, homogeneous_rates
-from granular_fv.material import Material
-from granular_fv.orientation import OrientationParameters, check_orientation
-from granular_fv.tensors import unpack_orientation
+from granular_fv.physics import closures
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import OrientationParameters, check_orientation
+from granular_fv.physics.tensors import unpack_orientation
+from granular_fv.problems.homogeneous_shear import ISOTROPIC, HomogeneousShear, homogeneous_rates
 
 MAT = Material(density=2500.0, diameter=1e-3, restitution=0.9, aspect_ratio=0.5)
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from granular_fv.orientation import (
+from granular_fv.physics.orientation import (
     alignment,
     alignment_parameter_fit,
     check_orientation,
@@ -11,7 +11,7 @@ from granular_fv.orientation import (
     orientation_rate_jacobian,
     relaxation_parameter_fit,
 )
-from granular_fv.tensors import pack_orientation, simple_shear_gradient, unpack_orientation
+from granular_fv.physics.tensors import pack_orientation, simple_shear_gradient, unpack_orientation
 
 
 def test_phi_caption_values():

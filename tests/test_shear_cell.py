@@ -12,11 +12,11 @@ import pytest
 from helpers import CASES, cli
 
 from granular_fv import load_case, open_snapshots, run
-from granular_fv.fields import FIELDS
-from granular_fv.orientation import check_orientation
-from granular_fv.run import homogeneous_problem
-from granular_fv.simulation import simulation_from_case
-from granular_fv.tensors import unpack_orientation
+from granular_fv.numerics.fields import FIELDS
+from granular_fv.physics.orientation import check_orientation
+from granular_fv.physics.tensors import unpack_orientation
+from granular_fv.workflows.run import homogeneous_problem
+from granular_fv.workflows.simulation import simulation_from_case
 
 SMALL = {"grid.ny": 40, "output.progress": 0.0}
 #: Largest relative shift of mean(nu) the exact-mass step may apply: at 100 s steps the mean

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from granular_fv.stress import simple_shear_stress, stress, stress_working
-from granular_fv.tensors import kinematics, simple_shear_gradient, unpack_orientation
+from granular_fv.physics.stress import simple_shear_stress, stress, stress_working
+from granular_fv.physics.tensors import kinematics, simple_shear_gradient, unpack_orientation
 
 ETA, LAM, P, G = 0.7, 0.3, 5.0, 2.0
 

@@ -17,9 +17,9 @@ import pandas as pd
 import pytest
 from helpers import CASES, cli
 
-from granular_fv.case import CaseError, load_case
-from granular_fv.run import run
-from granular_fv.study import execute, load_study, parse_study, read_table, run_study
+from granular_fv.io.case import CaseError, load_case
+from granular_fv.workflows.run import run
+from granular_fv.workflows.study import execute, load_study, parse_study, read_table, run_study
 
 BASE = CASES / "homogeneous_shear.toml"
 

@@ -10,7 +10,7 @@ latest iterate q0 and solves
 
 with per-face (K, c) and per-cell (m, R, s) coefficient arrays refreshed in
 place; by default the whole system is one
-:class:`~granular_fv.fipy_terms.BlockFiniteVolumeTerm`, which assembles the
+:class:`~granular_fv.numerics.fipy_terms.BlockFiniteVolumeTerm`, which assembles the
 same matrix as those terms block by block.  Every linearisation is written as
 ``J (q - q0)`` plus the exact discrete operator at q0 (deferred correction), so
 a converged sweep solves the nonlinear discrete equations exactly; the table
@@ -42,8 +42,8 @@ optional d(D_A dA/dy)/dy        Diffusion (A_i,A_i)                        A
 
 The mesh is ``fipy.Grid1D`` whose coordinate is the physical y (the gradient
 direction, SPEC section 2); walls are at y = 0 ("bottom") and y = H ("top").
-Conventions: :mod:`granular_fv.tensors`.  Boundary closures:
-:mod:`granular_fv.boundaries`.  Details and verification: docs/numerics.md.
+Conventions: :mod:`granular_fv.physics.tensors`.  Boundary closures:
+:mod:`granular_fv.model.boundaries`.  Details and verification: docs/numerics.md.
 """
 
 from __future__ import annotations
@@ -56,9 +56,8 @@ from dataclasses import dataclass
 import fipy
 import numpy as np
 
-from granular_fv import closures
-from granular_fv.boundaries import WallCondition, wall_closures
-from granular_fv.fields import (
+from granular_fv.model.boundaries import WallCondition, wall_closures
+from granular_fv.numerics.fields import (
     A_ROWS,
     DPDY,
     NF,
@@ -69,20 +68,21 @@ from granular_fv.fields import (
     VX,
     VY,
 )
-from granular_fv.fipy_terms import (
+from granular_fv.numerics.fipy_terms import (
     BlockFiniteVolumeTerm,
     CoupledCentralConvectionTerm,
     FullyImplicitSourceTerm,
     linear_solver,
 )
-from granular_fv.material import Material
-from granular_fv.orientation import (
+from granular_fv.physics import closures
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import (
     OrientationParameters,
     orientation_rate,
     orientation_rate_jacobian,
 )
-from granular_fv.stress import stress, stress_working
-from granular_fv.tensors import ISOTROPIC, pack_orientation, unpack_orientation
+from granular_fv.physics.stress import stress, stress_working
+from granular_fv.physics.tensors import ISOTROPIC, pack_orientation, unpack_orientation
 
 log = logging.getLogger(__name__)
 

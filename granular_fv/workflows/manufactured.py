@@ -18,12 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granular_fv import closures
-from granular_fv.fields import A_ROWS, DPDY, NF, NU, TEMP, VX, VY
-from granular_fv.material import Material
-from granular_fv.orientation import OrientationParameters, orientation_rate
-from granular_fv.stress import stress, stress_working
-from granular_fv.tensors import pack_orientation, unpack_orientation
+from granular_fv.numerics.fields import A_ROWS, DPDY, NF, NU, TEMP, VX, VY
+from granular_fv.physics import closures
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import OrientationParameters, orientation_rate
+from granular_fv.physics.stress import stress, stress_working
+from granular_fv.physics.tensors import pack_orientation, unpack_orientation
 
 #: Sixth-order central difference weights for d/dy at offsets -3..3.
 _D6 = np.array([-1.0, 9.0, -45.0, 0.0, 45.0, -9.0, 1.0]) / 60.0
@@ -53,7 +53,7 @@ class ManufacturedState:
         return self.amplitude * self.omega * np.cos(self.omega * t)
 
     def fields(self, y, t):
-        """(q, dq/dy, dq/dt), each (9, len(y)), in the order of granular_fv.fields."""
+        """(q, dq/dy, dq/dt), each (9, len(y)), in the order of granular_fv.numerics.fields."""
         h, k = self.height, np.pi / self.height
         s, c = np.sin(k * y), np.cos(k * y)
         s2, c2 = np.sin(2 * k * y), np.cos(2 * k * y)
@@ -161,8 +161,8 @@ def verification_engine(n: int, state: ManufacturedState, source_extensions=None
     too) and ``density_gradient_flux``, passed to the engine and (unless
     ``source_extensions`` is given) to the source.
     """
-    from granular_fv.boundaries import WallCondition
-    from granular_fv.engine import Engine, SweepSettings
+    from granular_fv.model.boundaries import WallCondition
+    from granular_fv.model.engine import Engine, SweepSettings
 
     q_wall = state.fields(np.array([0.0, state.height]), 0.0)[0]
     walls = tuple(WallCondition("no_slip", q_wall[VX, i], 0.5, "fixed", q_wall[TEMP, i], 0.9,
@@ -184,7 +184,7 @@ def verification_engine(n: int, state: ManufacturedState, source_extensions=None
 def steady_errors(n: int, state: ManufacturedState = ManufacturedState(),
                   source_extensions=None, **extensions):
     """Scaled errors |q - q*| / scale (9, n) of the steady manufactured problem."""
-    from granular_fv.simulation import Schedule, Simulation
+    from granular_fv.workflows.simulation import Schedule, Simulation
 
     engine = verification_engine(n, state, source_extensions, **extensions)
     schedule = Schedule(t_end=1e4, dt=1e-3, dt_max=1e3, output_every=1e9, steady_tol=1e-13,

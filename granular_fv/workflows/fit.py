@@ -38,13 +38,13 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from granular_fv import closures
 from granular_fv.errors import InputError
-from granular_fv.homogeneous import HomogeneousShear
-from granular_fv.material import Material
-from granular_fv.orientation import OrientationParameters, alignment, orientation_rate
-from granular_fv.stress import simple_shear_stress
-from granular_fv.tensors import simple_shear_gradient, unpack_orientation
+from granular_fv.physics import closures
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import OrientationParameters, alignment, orientation_rate
+from granular_fv.physics.stress import simple_shear_stress
+from granular_fv.physics.tensors import simple_shear_gradient, unpack_orientation
+from granular_fv.problems.homogeneous_shear import HomogeneousShear
 
 log = logging.getLogger(__name__)
 
@@ -142,7 +142,7 @@ def steady_orientation(phi, psi, tstar, tol: float = 1e-13, max_iter: int = 50) 
     arrays (n,); returns A as five components (n, 5).  Batched Newton on
     (A_xx, A_yy, A_xy) (A_xz = A_yz = 0 in simple shear) from the isotropic
     state; rows that do not converge are solved by
-    :meth:`granular_fv.homogeneous.HomogeneousShear.steady_state`.
+    :meth:`granular_fv.problems.homogeneous_shear.HomogeneousShear.steady_state`.
     """
     phi, psi, tstar = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in
                                             (phi, psi, tstar)))

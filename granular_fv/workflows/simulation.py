@@ -2,7 +2,7 @@
 
 :class:`Simulation` owns the loop for every engine case (cases never write
 loops).  Each step is backward Euler with nonlinear sweeps
-(:meth:`granular_fv.engine.Engine.step`).  A step is accepted when the sweeps
+(:meth:`granular_fv.model.engine.Engine.step`).  A step is accepted when the sweeps
 converge and the new state is admissible (0 < nu < nu_c, T > 0, A positive
 semi-definite; tr A = 1 holds by construction); otherwise it is retried with
 half the step.  Easy steps (few sweeps) let the step grow (``GROWTH``) up to
@@ -27,16 +27,16 @@ from pathlib import Path
 
 import numpy as np
 
-from granular_fv.boundaries import WallCondition
-from granular_fv.case import Case
-from granular_fv.closures import pressure
-from granular_fv.diagnostics import derived_fields
-from granular_fv.engine import Engine, SweepSettings
 from granular_fv.errors import DivergenceError
-from granular_fv.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX, VY
-from granular_fv.progress import Progress
-from granular_fv.run import RunResult, check_state
-from granular_fv.snapshots import WALL_FIELDS, WALLS, SnapshotWriter, read_last
+from granular_fv.io.case import Case
+from granular_fv.io.progress import Progress
+from granular_fv.io.snapshots import WALL_FIELDS, WALLS, SnapshotWriter, read_last
+from granular_fv.model.boundaries import WallCondition
+from granular_fv.model.engine import Engine, SweepSettings
+from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX, VY
+from granular_fv.physics.closures import pressure
+from granular_fv.physics.derived import derived_fields
+from granular_fv.workflows.run import RunResult, check_state
 
 log = logging.getLogger(__name__)
 

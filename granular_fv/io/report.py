@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from granular_fv.snapshots import open_snapshots
+from granular_fv.io.snapshots import open_snapshots
 
 SUMMARY_FIELDS = ("nu", "vx", "T", "Tstar", "S", "theta", "p", "tau", "tau_over_p",
                   "viscosity_star")

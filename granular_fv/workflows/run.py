@@ -8,12 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from granular_fv.case import Case, CaseError, case_from_json
 from granular_fv.errors import DivergenceError, InputError
-from granular_fv.homogeneous import HomogeneousShear
-from granular_fv.progress import Progress
-from granular_fv.snapshots import SnapshotWriter, read_last
-from granular_fv.tensors import unpack_orientation
+from granular_fv.io.case import Case, CaseError, case_from_json
+from granular_fv.io.progress import Progress
+from granular_fv.io.snapshots import SnapshotWriter, read_last
+from granular_fv.physics.tensors import unpack_orientation
+from granular_fv.problems.homogeneous_shear import HomogeneousShear
 
 log = logging.getLogger(__name__)
 
@@ -151,7 +151,7 @@ def run(case: Case, output=None, *, overwrite: bool = False, restart: bool = Fal
     path = prepare_output(case, output, overwrite, restart)
     if case.kind == "homogeneous_shear":
         return _run_homogeneous(case, path, restart, quiet)
-    from granular_fv.simulation import run_engine_case
+    from granular_fv.workflows.simulation import run_engine_case
 
     return run_engine_case(case, path, restart=restart, quiet=quiet)
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from granular_fv import closures
-from granular_fv.material import Material
-from granular_fv.orientation import alignment
-from granular_fv.stress import stress, stress_working
-from granular_fv.tensors import kinematics, unpack_orientation
+from granular_fv.physics import closures
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import alignment
+from granular_fv.physics.stress import stress, stress_working
+from granular_fv.physics.tensors import kinematics, unpack_orientation
 
 
 def derived_fields(nu, temperature, a_components, velocity_gradient, material: Material,

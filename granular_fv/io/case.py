@@ -26,14 +26,14 @@ from typing import Any
 
 import numpy as np
 
-from granular_fv.material import Material
-from granular_fv.orientation import (
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import (
     FIT_RANGE_ASPECT,
     FIT_RANGE_NU,
     OrientationParameters,
     check_orientation,
 )
-from granular_fv.tensors import ISOTROPIC, pack_orientation, unpack_orientation
+from granular_fv.physics.tensors import ISOTROPIC, pack_orientation, unpack_orientation
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +65,7 @@ class CaseSection:
 
 @dataclass(frozen=True)
 class MaterialSection:
-    """Grain properties (granular_fv.material.Material)."""
+    """Grain properties (granular_fv.physics.material.Material)."""
 
     density: float = key(low=0.0, low_open=True, unit="kg/m^3", doc="particle density rho_p")
     diameter: float = key(low=0.0, low_open=True, unit="m", doc="volume-equivalent diameter d_v")

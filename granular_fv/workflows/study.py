@@ -2,10 +2,10 @@
 
 A study file (TOML, format in docs/studies.md) names a base case and the case
 keys to vary.  Every point is the base case with ``{"section.key": value}``
-overrides applied through :meth:`granular_fv.case.Case.replace`, so a point is
+overrides applied through :meth:`granular_fv.io.case.Case.replace`, so a point is
 validated exactly like a case file with ``--set``.  The runner knows nothing
-about case kinds: it hands each point to :func:`granular_fv.run.run` and
-collects the scalars of :attr:`granular_fv.run.RunResult.final`.
+about case kinds: it hands each point to :func:`granular_fv.workflows.run.run` and
+collects the scalars of :attr:`granular_fv.workflows.run.RunResult.final`.
 
 Study directory layout::
 
@@ -43,8 +43,8 @@ import h5py
 import numpy as np
 import pandas as pd
 
-from granular_fv.case import SECTIONS, Case, CaseError, case_from_json, load_case, read_toml
 from granular_fv.errors import DivergenceError, InputError
+from granular_fv.io.case import SECTIONS, Case, CaseError, case_from_json, load_case, read_toml
 
 log = logging.getLogger(__name__)
 
@@ -342,7 +342,7 @@ def load_study(study, base_dir=None) -> Study:
 
 
 def _known_outputs() -> list[str]:
-    from granular_fv.snapshots import DERIVED_FIELDS, STATE_FIELDS, WALL_FIELDS, WALLS
+    from granular_fv.io.snapshots import DERIVED_FIELDS, STATE_FIELDS, WALL_FIELDS, WALLS
 
     return (list(RUN_OUTPUTS) + [f.name for f in STATE_FIELDS + DERIVED_FIELDS]
             + [f"wall_{f.name}_{side}" for f in WALL_FIELDS for side in WALLS])
@@ -357,7 +357,7 @@ def run_point(task: dict) -> dict:
     ``task`` holds plain data only (index, values, case JSON, file path), so
     it travels to process-pool and Dask workers alike.
     """
-    from granular_fv.run import run
+    from granular_fv.workflows.run import run
 
     record = dict(point=task["index"], values=task["values"], fingerprint=task["fingerprint"],
                   file=task["file"], status="", error="", time=math.nan, steps=-1, final={})

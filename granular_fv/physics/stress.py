@@ -1,14 +1,14 @@
 """Stress tensor of the generalised kinetic theory, Eq. 4 of the letter.
 
 Compressive stress is positive; tau = -sigma_xy.  Conventions: see
-:mod:`granular_fv.tensors`.
+:mod:`granular_fv.physics.tensors`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from granular_fv.tensors import IDENTITY, deviator, double_dot
+from granular_fv.physics.tensors import IDENTITY, deviator, double_dot
 
 
 def stress(rate_of_deformation, a, pressure, shear_viscosity, bulk_viscosity, alpha):

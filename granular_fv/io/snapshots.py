@@ -25,7 +25,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-FORMAT = "granular_fv.snapshots"
+FORMAT = "granular_fv.io.snapshots"
 FORMAT_VERSION = 1
 
 

@@ -17,14 +17,14 @@ collisional dissipation Gamma  rho_p T^(3/2) / d           12 (1-e^2) nu G / sqr
 with G = nu g0.  T is the granular temperature [m^2/s^2], nu the solid volume
 fraction, e the normal restitution.  The factor functions are what the
 finite-volume engine uses (it linearises in T); the dimensional functions are
-what users and tests call.  Conventions: see :mod:`granular_fv.tensors`.
+what users and tests call.  Conventions: see :mod:`granular_fv.physics.tensors`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from granular_fv.material import Material
+from granular_fv.physics.material import Material
 
 SQRT_PI = np.sqrt(np.pi)
 #: Volume fraction where the radial distribution switches to the dense form (fn. 1).

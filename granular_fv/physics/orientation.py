@@ -1,7 +1,7 @@
 """Orientation kinetics: Eq. 10 of the letter, its parameters and diagnostics.
 
 Conventions (frame, L, the five stored components of A): see
-:mod:`granular_fv.tensors`.
+:mod:`granular_fv.physics.tensors`.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granular_fv.tensors import IDENTITY, double_dot, kinematics
+from granular_fv.physics.tensors import IDENTITY, double_dot, kinematics
 
 #: Fit of phi(r_g), Fig. 2 caption: {a1, a2, a3, a4} for prolate (r_g >= 0) grains.
 PHI_FIT_PROLATE = (0.75, 4.0, 1.4, 0.05)

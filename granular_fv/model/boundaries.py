@@ -3,7 +3,7 @@
 A wall is one :class:`WallCondition`; the case file's ``[walls]`` section
 gives the same condition at both walls of the shear cell, each with its own
 wall velocity.  Dirichlet data (no-slip velocity, fixed temperature, fixed A,
-v_y = 0) become the wall-face values of :class:`granular_fv.engine.Engine`'s
+v_y = 0) become the wall-face values of :class:`granular_fv.model.engine.Engine`'s
 system (FiPy constraints in its generic assembly); the flux
 conditions (Johnson & Jackson 1987) become implicit and explicit sources in
 the wall cells, computed here:
@@ -24,9 +24,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from granular_fv import closures
-from granular_fv.fields import NU, TEMP, VX
-from granular_fv.material import Material
+from granular_fv.numerics.fields import NU, TEMP, VX
+from granular_fv.physics import closures
+from granular_fv.physics.material import Material
 
 SQRT3_PI = np.sqrt(3.0) * np.pi
 

@@ -2,7 +2,7 @@
 
 The energy balance (SPEC section 3.1) without gradients,
 ``(3/2) rho_p nu dT/dt = -sigma:D - Gamma``, and Eq. 10 of the letter for A,
-in the frame of :mod:`granular_fv.tensors`.  Two temperature modes:
+in the frame of :mod:`granular_fv.physics.tensors`.  Two temperature modes:
 ``balance`` evolves T; ``prescribed`` holds T = T* (d gamma_dot)^2.
 
 The state vector is scaled: ``x = [T/(d gamma_dot)^2, A_xx, A_yy, A_xy, A_xz,
@@ -19,12 +19,16 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
-from granular_fv import closures
-from granular_fv.diagnostics import derived_fields
-from granular_fv.material import Material
-from granular_fv.orientation import OrientationParameters, check_orientation, orientation_rate
-from granular_fv.stress import simple_shear_stress, stress, stress_working
-from granular_fv.tensors import (
+from granular_fv.physics import closures
+from granular_fv.physics.derived import derived_fields
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import (
+    OrientationParameters,
+    check_orientation,
+    orientation_rate,
+)
+from granular_fv.physics.stress import simple_shear_stress, stress, stress_working
+from granular_fv.physics.tensors import (
     ISOTROPIC,
     kinematics,
     pack_orientation,

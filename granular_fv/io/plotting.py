@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from granular_fv.snapshots import open_snapshots  # noqa: E402
+from granular_fv.io.snapshots import open_snapshots  # noqa: E402
 
 HISTORY_0D = (("Tstar", "T / (d γ̇)²"), ("S", "S"), ("theta", "θ [deg]"),
               ("tau_over_p", "τ / p"), ("viscosity_star", "τ / (ρ_p d T^½ γ̇)"),

@@ -9,14 +9,14 @@ import argparse
 import logging
 import sys
 
-from granular_fv.case import CaseError, describe_keys, load_case, parse_override
 from granular_fv.errors import DivergenceError, InputError
+from granular_fv.io.case import CaseError, describe_keys, load_case, parse_override
 
 EXIT_INPUT, EXIT_DIVERGED = 2, 3
 
 
 def _cmd_run(args) -> int:
-    from granular_fv.run import run
+    from granular_fv.workflows.run import run
 
     case = load_case(args.case, dict(parse_override(s) for s in args.set))
     output = args.restart if args.restart else args.output
@@ -31,14 +31,14 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_info(args) -> int:
-    from granular_fv.report import info_text
+    from granular_fv.io.report import info_text
 
     print(info_text(args.file))
     return 0
 
 
 def _cmd_plot(args) -> int:
-    from granular_fv.plotting import plot_file
+    from granular_fv.io.plotting import plot_file
 
     out = plot_file(args.file, args.output)
     print(out)
@@ -51,13 +51,13 @@ def _cmd_keys(_args) -> int:
 
 
 def _cmd_study(args) -> int:
-    from granular_fv.study import main as study_main
+    from granular_fv.workflows.study import main as study_main
 
     return study_main(args)
 
 
 def _cmd_fit(args) -> int:
-    from granular_fv.fit import main as fit_main
+    from granular_fv.workflows.fit import main as fit_main
 
     return fit_main(args)
 
