@@ -1,4 +1,5 @@
-"""Closures against hand values (SPEC 3.3 spot values) and analytic limits."""
+"""Closures against hand values (spot values of docs/physics.md section 4), analytic
+limits, and their analytic volume-fraction derivatives."""
 
 import numpy as np
 import pytest
@@ -82,3 +83,66 @@ def test_density_heat_flux_factor_by_hand():
         - 0.8 * e * 1.95 * g * (1 + nu * dg0 / 2))
     assert c.density_heat_flux_factor(nu, e) == pytest.approx(25 * np.sqrt(np.pi) / 38.4 * mu,
                                                               rel=1e-12)
+
+
+# --- analytic d/dnu against Richardson-extrapolated central differences ---------
+
+NU_C = 0.67
+# both sides of the switch at nu = 0.4 (g0' jumps there) and up to 0.6; the
+# stencils (x +- 1e-3) stay on one side
+NU_POINTS = np.array([0.05, 0.15, 0.3, 0.38, 0.42, 0.5, 0.55, 0.6])
+FACTORS = ["viscosity_correction", "conductivity_correction", "pressure_factor",
+           "shear_viscosity_factor", "bulk_viscosity_factor", "conductivity_factor",
+           "dissipation_factor", "density_heat_flux_factor"]
+
+
+def richardson_derivative(f, x, h):
+    """Central differences of f, twice Richardson-extrapolated (error O(h^6))."""
+    d1 = lambda h: (f(x + h) - f(x - h)) / (2 * h)  # noqa: E731
+    d2 = lambda h: (4 * d1(h / 2) - d1(h)) / 3  # noqa: E731
+    return (16 * d2(h / 2) - d2(h)) / 15
+
+
+@pytest.mark.parametrize("h", [1e-3, 3e-4])
+def test_radial_distribution_second_derivative(h):
+    fd = richardson_derivative(lambda n: c.radial_distribution_derivative(n, NU_C), NU_POINTS, h)
+    np.testing.assert_allclose(c.radial_distribution_second_derivative(NU_POINTS, NU_C), fd,
+                               rtol=1e-8)
+    # Carnahan-Starling by hand at nu = 0.2: 3 (3 - 0.2)/0.8^5
+    assert c.radial_distribution_second_derivative(0.2) == pytest.approx(8.4 / 0.8**5,
+                                                                         rel=1e-14)
+
+
+@pytest.mark.parametrize("name", FACTORS)
+@pytest.mark.parametrize("e", [0.8, 0.95])
+@pytest.mark.parametrize("h", [1e-3, 3e-4])
+def test_factor_derivatives(name, e, h):
+    f, df = getattr(c, name), getattr(c, name + "_derivative")
+    fd = richardson_derivative(lambda n: f(n, e, NU_C), NU_POINTS, h)
+    np.testing.assert_allclose(df(NU_POINTS, e, NU_C), fd, rtol=1e-8)
+    # scalars in, scalars out, with the same value as in an array
+    assert np.shape(df(0.3, e, NU_C)) == ()
+    assert df(0.3, e, NU_C) == pytest.approx(df(NU_POINTS, e, NU_C)[2], rel=1e-14)
+
+
+def test_factor_derivatives_accept_restitution_arrays():
+    e = np.array([0.8, 0.95, 1.0])
+    nu = np.array([0.3, 0.45, 0.5])
+    for name in FACTORS:
+        df = getattr(c, name + "_derivative")
+        np.testing.assert_allclose(df(nu, e, NU_C),
+                                   [df(n, float(r), NU_C) for n, r in zip(nu, e, strict=True)],
+                                   rtol=1e-14)
+    assert c.density_heat_flux_factor_derivative(0.3, 1.0) == 0.0
+    assert c.dissipation_factor_derivative(0.3, 1.0) == 0.0
+
+
+def test_pressure_factor_derivative_by_hand():
+    """nu = 0.3, e = 0.95 (Carnahan-Starling): 1 + 4(1+e) nu g0 + 2(1+e) nu^2 g0'."""
+    g0 = 1.7 / (2 * 0.7**3)
+    dg0 = 4.4 / (2 * 0.7**4)
+    expected = 1 + 4 * 1.95 * 0.3 * g0 + 2 * 1.95 * 0.09 * dg0
+    assert c.pressure_factor_derivative(0.3, 0.95) == pytest.approx(expected, rel=1e-14)
+    # and d(bulk)/dnu = 4 (1+e)/(3 sqrt(pi)) (2 nu g0 + nu^2 g0')
+    assert c.bulk_viscosity_factor_derivative(0.3, 0.95) == pytest.approx(
+        4 * 1.95 / (3 * np.sqrt(np.pi)) * (0.6 * g0 + 0.09 * dg0), rel=1e-14)
