@@ -4,12 +4,19 @@ import numpy as np
 import pytest
 
 from granular_fv.physics.orientation import (
+    PHI_FIT_OBLATE,
+    PHI_FIT_PROLATE,
+    PSI_FIT,
+    OrientationParameters,
     alignment,
     alignment_parameter_fit,
+    alignment_parameter_form,
     check_orientation,
     orientation_rate,
     orientation_rate_jacobian,
     relaxation_parameter_fit,
+    relaxation_parameter_fit_derivative,
+    relaxation_parameter_form,
 )
 from granular_fv.physics.tensors import pack_orientation, simple_shear_gradient, unpack_orientation
 
@@ -126,5 +133,65 @@ def test_alignment_measure_director_angle():
 def test_check_orientation():
     assert check_orientation(np.eye(3) / 3) is None
     assert "tr A" in check_orientation(np.eye(3) / 2)
-    assert "negative eigenvalue" in check_orientation(
-        unpack_orientation(np.array([0.5, 0.5, 0.6, 0.0, 0.0])))
+    assert check_orientation(unpack_orientation(np.array([0.5, 0.5, 0.6, 0.0, 0.0]))) == \
+        "A is not positive semi-definite (eigenvalue -0.1)"
+    assert check_orientation(np.full((3, 3), np.nan)) == "A is not finite"
+    skew = np.eye(3) / 3
+    skew[0, 1] = 1e-6
+    assert "not symmetric" in check_orientation(skew)
+    # the default tolerance is the shared one; callers may pass a stricter one
+    nearly = np.diag([0.5, 0.5 + 1e-10, -1e-10])
+    assert check_orientation(nearly) is None
+    assert "positive semi-definite" in check_orientation(nearly, tol=1e-12)
+
+
+def richardson_derivative(f, x, h=1e-3):
+    """Central differences of f, twice Richardson-extrapolated (error O(h^6))."""
+    d1 = lambda h: (f(x + h) - f(x - h)) / (2 * h)  # noqa: E731
+    d2 = lambda h: (4 * d1(h / 2) - d1(h)) / 3  # noqa: E731
+    return (16 * d2(h / 2) - d2(h)) / 15
+
+
+@pytest.mark.parametrize("r_g", [-0.6, 0.0, 0.3, 0.8])
+def test_relaxation_fit_derivative(r_g):
+    nu = np.array([0.2, 0.3, 0.45, 0.6])
+    for h in (1e-3, 3e-4):
+        fd = richardson_derivative(lambda n: relaxation_parameter_fit(n, r_g), nu, h)
+        np.testing.assert_allclose(relaxation_parameter_fit_derivative(nu, r_g), fd, rtol=1e-8)
+    # by hand: d/dnu of b1 nu^b2 (1 - |r|)^b3 = b2 psi / nu
+    assert relaxation_parameter_fit_derivative(0.3, r_g) == pytest.approx(
+        -3.5 * relaxation_parameter_fit(0.3, r_g) / 0.3, rel=1e-14)
+
+
+def test_orientation_parameters_relaxation_derivative():
+    nu = np.array([0.25, 0.5])
+    fitted = OrientationParameters()
+    np.testing.assert_array_equal(fitted.relaxation_derivative(nu, 0.4),
+                                  relaxation_parameter_fit_derivative(nu, 0.4))
+    constant = OrientationParameters(phi=0.3, psi=0.7).relaxation_derivative(nu, 0.4)
+    assert constant.shape == nu.shape and np.all(constant == 0.0)
+    assert np.shape(OrientationParameters(psi=0.7).relaxation_derivative(0.3, 0.0)) == ()
+
+
+def test_parametrised_forms_hold_the_fits():
+    r = np.linspace(-0.8, 0.8, 17)
+    nu = np.linspace(0.2, 0.6, 17)
+    np.testing.assert_array_equal(
+        alignment_parameter_form(r, PHI_FIT_PROLATE, PHI_FIT_OBLATE), alignment_parameter_fit(r))
+    np.testing.assert_array_equal(relaxation_parameter_form(nu, r, PSI_FIT),
+                                  relaxation_parameter_fit(nu, r))
+    # r_g = 0 counts as prolate
+    assert alignment_parameter_form(0.0, (1.0, 1.0, 1.0, 0.5), (2.0, 1.0, 1.0, 0.5)) == \
+        pytest.approx(np.arctan(0.5), rel=1e-15)
+
+
+def test_jacobian_with_one_phi_per_point():
+    rng = np.random.default_rng(7)
+    a = random_orientation(rng, 5)
+    l = rng.normal(size=(5, 3, 3))
+    phi, psi = rng.uniform(-0.8, 0.8, 5), rng.uniform(0.1, 1.0, 5)
+    e = rng.normal(size=(3, 3, 3))
+    batch = orientation_rate_jacobian(a, l, 0.5, 1e-2, phi, psi, e)
+    for i in range(5):
+        one = orientation_rate_jacobian(a[i], l[i], 0.5, 1e-2, phi[i], psi[i], e)
+        np.testing.assert_allclose(batch[i], one, rtol=0, atol=1e-12 * np.max(np.abs(one)))

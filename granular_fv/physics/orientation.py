@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from granular_fv.physics.invariants import INVARIANT_TOLERANCE, orientation_problem
 from granular_fv.physics.tensors import IDENTITY, double_dot, kinematics
 
 #: Fit of phi(r_g), Fig. 2 caption: {a1, a2, a3, a4} for prolate (r_g >= 0) grains.
@@ -23,15 +24,43 @@ FIT_RANGE_ASPECT = (-0.8, 0.8)
 FIT_RANGE_NU = (0.2, 0.6)
 
 
+def alignment_parameter_form(r_g, a_prolate, a_oblate):
+    """phi(r_g) = a1 atan(a2 |r_g|^a3 + a4), the form of the Fig. 2 caption. Dimensionless.
+
+    ``a_prolate`` = (a1, a2, a3, a4) applies where r_g >= 0, ``a_oblate``
+    where r_g < 0; ``r_g`` is a scalar or an array.  With the caption's
+    constants this is :func:`alignment_parameter_fit`; ``granular-fv fit``
+    fits the a's.
+    """
+    r = np.asarray(r_g, dtype=float)
+    a = np.where(r[..., None] >= 0.0, np.asarray(a_prolate), np.asarray(a_oblate))
+    return a[..., 0] * np.arctan(a[..., 1] * np.abs(r) ** a[..., 2] + a[..., 3])
+
+
+def relaxation_parameter_form(nu, r_g, b):
+    """psi(nu, r_g) = b1 nu^b2 (1 - |r_g|)^b3, the form of the Fig. 2 caption. Dimensionless.
+
+    ``b`` = (b1, b2, b3).  With the caption's constants this is
+    :func:`relaxation_parameter_fit`; ``granular-fv fit`` fits the b's.
+    """
+    return b[0] * np.asarray(nu, dtype=float) ** b[1] * (1.0 - np.abs(np.asarray(r_g))) ** b[2]
+
+
+def relaxation_parameter_form_derivative(nu, r_g, b):
+    """d psi/d nu of :func:`relaxation_parameter_form`: b1 b2 nu^(b2-1) (1 - |r_g|)^b3.
+
+    Dimensionless.
+    """
+    return (b[0] * b[1] * np.asarray(nu, dtype=float) ** (b[1] - 1.0)
+            * (1.0 - np.abs(np.asarray(r_g))) ** b[2])
+
+
 def alignment_parameter_fit(aspect_ratio):
     """phi(r_g) = a1 atan(a2 |r_g|^a3 + a4), Fig. 2 caption. Dimensionless.
 
     Fitted for frictionless cylinders with r_g in [-0.8, 0.8].  phi(0) = 0.0375.
     """
-    r = np.asarray(aspect_ratio, dtype=float)
-    a_pro, a_obl = np.array(PHI_FIT_PROLATE), np.array(PHI_FIT_OBLATE)
-    a = np.where(r[..., None] >= 0.0, a_pro, a_obl)
-    return a[..., 0] * np.arctan(a[..., 1] * np.abs(r) ** a[..., 2] + a[..., 3])
+    return alignment_parameter_form(aspect_ratio, PHI_FIT_PROLATE, PHI_FIT_OBLATE)
 
 
 def relaxation_parameter_fit(nu, aspect_ratio):
@@ -39,8 +68,15 @@ def relaxation_parameter_fit(nu, aspect_ratio):
 
     Fitted for frictionless cylinders, nu in [0.2, 0.6], r_g in [-0.8, 0.8].
     """
-    b1, b2, b3 = PSI_FIT
-    return b1 * np.asarray(nu, dtype=float) ** b2 * (1.0 - np.abs(aspect_ratio)) ** b3
+    return relaxation_parameter_form(nu, aspect_ratio, PSI_FIT)
+
+
+def relaxation_parameter_fit_derivative(nu, aspect_ratio):
+    """d psi/d nu of :func:`relaxation_parameter_fit`: b1 b2 nu^(b2-1) (1 - |r_g|)^b3.
+
+    Dimensionless (b2 = -3.5 < 0: psi falls with nu).
+    """
+    return relaxation_parameter_form_derivative(nu, aspect_ratio, PSI_FIT)
 
 
 @dataclass(frozen=True)
@@ -59,6 +95,15 @@ class OrientationParameters:
         if self.psi is None:
             return relaxation_parameter_fit(nu, aspect_ratio)
         return np.full_like(np.asarray(nu, dtype=float), self.psi)
+
+    def relaxation_derivative(self, nu, aspect_ratio):
+        """d psi/d nu at volume fraction nu: the fit's, or 0 for a constant psi.
+
+        Same shape as ``nu``.
+        """
+        if self.psi is None:
+            return relaxation_parameter_fit_derivative(nu, aspect_ratio)
+        return np.zeros_like(np.asarray(nu, dtype=float))
 
     def __repr__(self) -> str:
         f = lambda v: "fit" if v is None else f"{v:g}"  # noqa: E731
@@ -96,17 +141,20 @@ def orientation_rate_jacobian(a, velocity_gradient, temperature, diameter, phi, 
 
     Eq. 10 is quadratic in A, so ``R(A + E) = R(A) + J(E) - 2 phi (E:D) E``
     exactly.  ``directions`` E is (k, 3, 3); ``a`` and ``velocity_gradient``
-    are (..., 3, 3); the result is (..., k, 3, 3) [1/s].
+    are (..., 3, 3); temperature, phi and psi are scalars or broadcast over the
+    leading axes (one value per point); the result is (..., k, 3, 3) [1/s].
     """
     a = np.asarray(a, dtype=float)
     e = np.asarray(directions, dtype=float)
+    phi = np.asarray(phi, dtype=float)
     d_, w = kinematics(velocity_gradient)
-    left = (w + phi * d_)[..., None, :, :] @ e
-    right = e @ (w - phi * d_)[..., None, :, :]
+    phi_d = phi[..., None, None] * d_
+    left = (w + phi_d)[..., None, :, :] @ e
+    right = e @ (w - phi_d)[..., None, :, :]
     ed = (d_.reshape(d_.shape[:-2] + (9,)) @ e.reshape(-1, 9).T)[..., None, None]
     scale = (2.0 * phi * double_dot(a, d_)
              + np.asarray(psi) * np.sqrt(temperature) / diameter)[..., None, None, None]
-    return left - right - 2.0 * phi * ed * a[..., None, :, :] - scale * e
+    return left - right - 2.0 * phi[..., None, None, None] * ed * a[..., None, :, :] - scale * e
 
 
 def alignment(a):
@@ -125,20 +173,12 @@ def alignment(a):
     return s, u, theta
 
 
-def check_orientation(a, tol: float = 1e-10) -> str | None:
+def check_orientation(a, tol: float = INVARIANT_TOLERANCE) -> str | None:
     """Why A is not a valid orientation tensor, or None if it is.
 
-    Valid: symmetric, tr A = 1, positive semi-definite (eigenvalues >= -tol).
+    Valid: finite, symmetric, tr A = 1, positive semi-definite (eigenvalues
+    >= -tol); for a batch (..., 3, 3), the reason at the first bad point.  A
+    thin wrapper of :func:`granular_fv.physics.invariants.orientation_problem`.
     """
-    a = np.asarray(a, dtype=float)
-    if not np.all(np.isfinite(a)):
-        return "A is not finite"
-    if np.max(np.abs(a - np.swapaxes(a, -1, -2))) > tol:
-        return "A is not symmetric"
-    tr = np.trace(a, axis1=-2, axis2=-1)
-    if np.max(np.abs(tr - 1.0)) > tol:
-        return f"tr A = {float(np.ravel(tr)[np.argmax(np.abs(np.ravel(tr) - 1))]):.12g} != 1"
-    lam = np.linalg.eigvalsh(a)
-    if np.min(lam) < -tol:
-        return f"A has a negative eigenvalue {np.min(lam):.6g}"
-    return None
+    problem = orientation_problem(a, tol)
+    return None if problem is None else problem[1]
