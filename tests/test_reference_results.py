@@ -3,8 +3,12 @@
 The reference numbers were written by ``scripts/reference_results.py`` (see its
 docstring: it is rerun only for a change meant to change them).  Each bundled
 case is run at full size: same status, steps and sweeps, and final fields within
-1e-10 relative (to the field's largest magnitude, so that components that are
-zero up to round-off, such as A_xz, do not count as relative noise).
+1e-10 relative to the field's scale.  The scale is the field's largest magnitude,
+except for the two quantities that vanish in the continuous steady state and
+are round-off-sized residues of the pressure smoothing there: v_y is measured
+on the velocity scale (the largest |v_x|, |v_y|) and G = dp/dy on the pressure
+scale per cell, max p / dy; components that vanish identically (A_xz) are
+measured against 1.
 """
 
 import json
@@ -31,9 +35,21 @@ def test_bundled_case_reproduces_its_reference(name):
     assert (now["status"], now["steps"], now["sweeps"], now["snapshots"]) == (
         ref["status"], ref["steps"], ref["sweeps"], ref["snapshots"])
     assert now["time"] == pytest.approx(ref["time"], rel=1e-12)
-    for field, expected in ref["fields"].items():
-        expected, got = np.asarray(expected), np.asarray(now["fields"][field])
-        scale = max(np.max(np.abs(expected)), 1e-300)
-        if field == "theta" and ref["fields"]["S"][0] < 1e-8:
+    fields = {k: np.asarray(v) for k, v in ref["fields"].items()}
+    scales = {k: np.max(np.abs(v)) for k, v in fields.items()}
+    scales["vx"] = scales["vy"] = max(scales["vx"], scales["vy"])
+    cells = len(fields["nu"])
+    scales["dpdy"] = max(scales["dpdy"], scales["p"] * cells / _height(name))
+    for field, expected in fields.items():
+        got = np.asarray(now["fields"][field])
+        if field == "theta" and fields["S"][0] < 1e-8:
             continue  # undefined for an isotropic A
-        assert np.max(np.abs(got - expected)) <= 1e-10 * scale, field
+        assert np.max(np.abs(got - expected)) <= 1e-10 * (scales[field] or 1.0), field
+
+
+def _height(name) -> float:
+    """The gap H of a case with a grid (1 for 0-D cases: their G is zero)."""
+    from granular_fv import load_case
+
+    case = load_case(*CASES[name])
+    return case.grid.height if case.kind != "homogeneous_shear" else 1.0

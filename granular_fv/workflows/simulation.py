@@ -86,11 +86,11 @@ class Simulation:
         snapshots, from one evaluation of the discrete operator."""
         e = self.engine
         q = e.state if q is None else q
-        op = e.assemble(q, self.time)
+        it = e.assemble(q, self.time)
         out = {name: q[k] for k, name in enumerate(ENGINE_FIELDS)}
-        out.update(derived_fields(q[NU], q[TEMP], q[A_ROWS].T, op["grad"], e.material,
+        out.update(derived_fields(q[NU], q[TEMP], q[A_ROWS].T, it.grad, e.material,
                                   self.shear_rate))
-        return out, e.wall_diagnostics(q, op)
+        return out, e.wall_diagnostics(q, it)
 
     def write(self) -> None:
         if self.writer is None:

@@ -1,0 +1,70 @@
+"""What the discrete operator says at the faces and walls: fluxes written to snapshots.
+
+Everything here is evaluated from one :class:`~granular_fv.model.iterate.Iterate`
+(the engine's assembly at the state), so that written wall quantities are the
+discrete fluxes the engine conserves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granular_fv.numerics.fields import DPDY, NU, TEMP, VELOCITY_ROWS, VX, VY
+from granular_fv.physics import closures
+
+
+def face_shear_stress(engine, q: np.ndarray, it) -> np.ndarray:
+    """tau = -sigma_xy at every face (faces,) as the discrete x-momentum flux."""
+    g = engine.geometry
+    qf, k = it.face, it.viscous
+    dvx = np.empty(g.n + 1)
+    dvy = np.empty(g.n + 1)
+    for arr, row in ((dvx, VX), (dvy, VY)):
+        arr[1:-1] = (q[row, 1:] - q[row, :-1]) / g.dy
+        arr[0] = (q[row, 0] - qf[row, 0]) / (0.5 * g.dy)
+        arr[-1] = (qf[row, -1] - q[row, -1]) / (0.5 * g.dy)
+    tau = k[0, 0] * dvx + k[0, 1] * dvy
+    # walls without no-slip: the traction is the wall closure's
+    for side, (face, boundary) in enumerate(zip(g.wall_faces, engine.boundaries, strict=True)):
+        if boundary.dirichlet(VX) is None:
+            tau[face] = it.wall.traction[side]
+    return tau
+
+
+def wall_diagnostics(engine, q: np.ndarray, it) -> dict[str, np.ndarray]:
+    """What the walls see, each (2,) for (bottom, top).
+
+    ``slip_velocity`` v_x - U_w on the wall face [m/s]; ``shear_stress``
+    tau on the wall face, the discrete x-momentum flux [Pa];
+    ``normal_stress`` sigma_yy on the wall face, the discrete y-momentum
+    flux: the extrapolated wall pressure and the viscous part through the
+    half cell [Pa]; ``temperature`` T on the wall face [m^2/s^2];
+    ``energy_flux`` the flux of fluctuation energy from the wall into the
+    flow [W/m^2] (0 at adiabatic walls, the Johnson-Jackson flux, or the
+    conduction through the half cell at fixed-T walls).
+    """
+    g, m = engine.geometry, engine.material
+    qf, k = it.face, it.viscous
+    faces, cells = g.wall_faces, g.wall_cells
+    pressure = closures.pressure(q[NU], q[TEMP], m)
+    out = {"slip_velocity": np.array([qf[VX, f] - b.wall_velocity
+                                      for f, b in zip(faces, engine.boundaries, strict=True)]),
+           "shear_stress": face_shear_stress(engine, q, it)[list(faces)],
+           "normal_stress": np.zeros(2),
+           "temperature": qf[TEMP, list(faces)],
+           "energy_flux": np.zeros(2)}
+    for side, (face, cell) in enumerate(zip(faces, cells, strict=True)):
+        boundary = engine.boundaries[side]
+        normal = boundary.normal
+        sigma = pressure[cell] + normal * 0.5 * g.dy * q[DPDY, cell]
+        for kk, col in enumerate(VELOCITY_ROWS):  # components with wall data only
+            if boundary.dirichlet(col) is not None and k[1, kk, face] != 0.0:
+                gradient = normal * (qf[col, face] - q[col, cell]) / (0.5 * g.dy)
+                sigma -= k[1, kk, face] * gradient
+        out["normal_stress"][side] = sigma
+        if boundary.temperature == "johnson_jackson":
+            out["energy_flux"][side] = it.wall.energy(q[:, list(cells)])[side] * g.dy
+        elif boundary.temperature == "fixed":
+            kappa = closures.conductivity(qf[NU, face], qf[TEMP, face], m)
+            out["energy_flux"][side] = kappa * (qf[TEMP, face] - q[TEMP, cell]) / (0.5 * g.dy)
+    return out

@@ -1,0 +1,141 @@
+"""Fluctuation energy ``(3/2) rho_p nu DT/Dt = -dq_y/dy - sigma:D - Gamma``.
+
+==============================  =========================================  =======================
+continuous term                 FiPy term                                  implicit in
+==============================  =========================================  =======================
+(3/2) rho nu DT/Dt              Transient + Convection by the mass flux    T; nu, v_y (Newton)
+d(kappa dT/dy)/dy               Diffusion (T, T) + Convection (T, nu/T)    T, nu (Newton)
+-sigma:D                        source + gradient couplings (T, v)         v, T, nu, A (Newton)
+-Gamma ~ T^(3/2)                ImplicitSource (T, T) + source             T, nu (Newton)
+Johnson-Jackson wall flux       wall-cell source                           nu, v_x, T, A (Newton)
+optional d(mu dnu/dy)/dy        Diffusion (T, nu) + Convection (T, nu/T)   nu, T (Newton)
+==============================  =========================================  =======================
+
+The working -sigma:D is the full, orientation-dependent stress working of
+Eq. 4 (docs/physics.md section 2).  In prescribed-temperature mode the row
+becomes T = T_p (:func:`prescribe_temperature`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granular_fv.model.momentum import add_wall_sources
+from granular_fv.model.reconstruction import GRADIENT_AXIS
+from granular_fv.model.viscous import H_NU
+from granular_fv.numerics.fields import A_ROWS, NU, TEMP, VELOCITY_AXIS, VELOCITY_ROWS, VY
+from granular_fv.physics import closures
+from granular_fv.physics.stress import stress, stress_working
+from granular_fv.physics.tensors import unpack_orientation
+
+#: Change of the full A (3x3) per unit change of each of its five stored components.
+A_DIRECTIONS = unpack_orientation(np.eye(5)) - unpack_orientation(np.zeros(5))
+
+
+def _unit_deformations():
+    """D_k = sym(L_k) for a unit gradient L_k of each velocity component (k, 1, 3, 3)."""
+    d_units = np.zeros((len(VELOCITY_ROWS), 1, 3, 3))
+    for k, row in enumerate(VELOCITY_ROWS):
+        d_units[k, 0, VELOCITY_AXIS[row], GRADIENT_AXIS] += 0.5
+        d_units[k, 0, GRADIENT_AXIS, VELOCITY_AXIS[row]] += 0.5
+    return d_units
+
+
+def add_energy(engine, system, it) -> None:
+    """Energy row: inertia, conduction, working, dissipation, wall flux."""
+    g, m = engine.geometry, engine.material
+    rho, q0 = m.density, it.q0
+    nu, temp = q0[NU], q0[TEMP]
+    nu_f, temp_f = it.face[NU], it.face[TEMP]
+    system.transient[TEMP] = 1.5 * rho * nu
+    system.transported(TEMP, 1.5 * it.mass_flux, 1.5 * it.mass_flux_divergence)
+    kappa_f = closures.conductivity(nu_f, temp_f, m)
+    system.diffusion[TEMP, TEMP] += kappa_f
+    # Newton in T and nu of the conductive flux -kappa dT/dy
+    dtemp_f = g.face_difference(temp)
+    kappa_pm = closures.conductivity(nu_f + np.array([H_NU, -H_NU])[:, None], temp_f, m)
+    dkappa = {NU: (kappa_pm[0] - kappa_pm[1]) / (2.0 * H_NU),
+              TEMP: kappa_f / (2.0 * temp_f)}  # kappa scales with T^(1/2)
+    for col in (NU, TEMP):
+        system.flux_coupling(TEMP, col, -dkappa[col] * dtemp_f, q0)
+    if engine.density_gradient_flux:  # q_y = -kappa dT/dy - mu dnu/dy, mu = rho d f5 T^1.5
+        mu_pm = closures.density_gradient_heat_coefficient(
+            nu_f + np.array([0.0, H_NU, -H_NU])[:, None], temp_f, m)
+        system.diffusion[TEMP, NU] += mu_pm[0]
+        dnu_f = g.face_difference(nu)
+        dmu = {NU: (mu_pm[1] - mu_pm[2]) / (2.0 * H_NU), TEMP: 1.5 * mu_pm[0] / temp_f}
+        for col in (NU, TEMP):
+            system.flux_coupling(TEMP, col, -dmu[col] * dnu_f, q0)
+    working_slopes = _add_working_and_dissipation(engine, system, it)
+    for col, slope in zip(VELOCITY_ROWS, working_slopes, strict=True):
+        engine.reconstruction.gradient_coupling(system, TEMP, col, slope, q0)
+    # Newton of the convective derivative in the transporting mass flux rho (nu v_y + F)
+    for col, slope_f in ((VY, rho * nu_f), (NU, rho * it.face[VY])):
+        system.convective_coupling(TEMP, col, 1.5 * slope_f * g.interior, q0)
+    if it.dt is not None:  # Newton in nu of the inertia (3/2) rho nu dT/dt
+        rate_old = (q0[TEMP] - it.old[TEMP]) / it.dt
+        system.local_coupling(TEMP, NU, -system.transient[TEMP] / nu * rate_old, q0)
+    add_wall_sources(engine, system, it, TEMP, it.wall_batch.energy(it.wall_states))
+
+
+def _add_working_and_dissipation(engine, system, it):
+    """-sigma:D - Gamma in the T row, Newton in T, nu and A; returns the slopes of the
+    working in each velocity gradient (coupled by the caller).
+
+    All from one batch of eleven stress evaluations: sigma is linear in (p, eta,
+    lambda) and affine in D (sigma = p I + S(D)), so -sigma:D = p w_p + eta w_eta
+    + lambda w_lambda at any nu, and its derivative along a unit velocity gradient
+    L_k (D_k = sym L_k) is -sigma(D):D_k - S(D_k):D.
+    """
+    m, q0 = engine.material, it.q0
+    nu, temp = q0[NU], q0[TEMP]
+    a_cell = unpack_orientation(q0[A_ROWS].T)
+    d_cell = 0.5 * (it.grad + np.swapaxes(it.grad, -1, -2))
+    pm = np.array([0.0, H_NU, -H_NU])[:, None]
+    p_pm = closures.pressure(nu + pm, temp, m)
+    eta_pm = closures.shear_viscosity(nu + pm, temp, m)
+    lam_pm = closures.bulk_viscosity(nu + pm, temp, m)
+    d_units = _unit_deformations()
+    zero, one = np.zeros_like(nu), np.ones_like(nu)
+    # states: q0; unit p, eta, lambda (the basis of sigma at D); viscous parts at D_k;
+    # the five A directions (sigma is affine in A)
+    n_a = len(A_DIRECTIONS)
+    sigma = stress(np.concatenate([np.repeat(d_cell[None], 4, axis=0),
+                                   np.broadcast_to(d_units, (2,) + d_cell.shape),
+                                   np.repeat(d_cell[None], n_a, axis=0)]),
+                   np.concatenate([np.repeat(a_cell[None], 6, axis=0),
+                                   a_cell + A_DIRECTIONS[:, None]]),
+                   np.array([p_pm[0], one, zero, zero, zero, zero] + [p_pm[0]] * n_a),
+                   np.array([eta_pm[0], zero, one, zero, eta_pm[0], eta_pm[0]]
+                            + [eta_pm[0]] * n_a),
+                   np.array([lam_pm[0], zero, zero, one, lam_pm[0], lam_pm[0]]
+                            + [lam_pm[0]] * n_a), m.alpha)
+    production = stress_working(sigma[0], d_cell)
+    w_p, w_eta, w_lam = (stress_working(sigma[k], d_cell) for k in (1, 2, 3))
+    working_pm = p_pm * w_p + eta_pm * w_eta + lam_pm * w_lam
+    dissipation_pm = closures.collisional_dissipation(nu + pm, temp, m)
+    dissipation = dissipation_pm[0]
+    # Newton in T: the pressure working -p tr D is linear in T, the viscous
+    # working scales with T^(1/2) and Gamma with T^(3/2)
+    pressure_working = p_pm[0] * w_p
+    viscous_working = production - pressure_working
+    system.source[TEMP] += 0.5 * viscous_working + 0.5 * dissipation
+    system.source_matrix[TEMP, TEMP] += (pressure_working + 0.5 * viscous_working
+                                         - 1.5 * dissipation) / temp
+    # Newton in nu of the local energy sources (g0 is steep in dense flow)
+    net = working_pm[1:3] - dissipation_pm[1:3]
+    system.local_coupling(TEMP, NU, (net[0] - net[1]) / (2 * H_NU), q0)
+    # Newton in A (exact: -sigma:D is affine in A)
+    slope_a = stress_working(sigma[6:], d_cell) - production
+    system.source_matrix[TEMP, A_ROWS] += slope_a
+    system.source[TEMP] -= np.sum(slope_a * q0[A_ROWS], axis=0)
+    return [stress_working(sigma[0], d_units[k]) + stress_working(sigma[4 + k], d_cell)
+            for k in range(len(VELOCITY_ROWS))]
+
+
+def prescribe_temperature(system, value: float) -> None:
+    """Replace the energy row by T = value (temperature.mode = "prescribed")."""
+    system.transient[TEMP] = 0.0
+    system.diffusion[TEMP] = system.convection[TEMP] = system.source_matrix[TEMP] = 0.0
+    system.source_matrix[TEMP, TEMP] = -1.0
+    system.source[TEMP] = value

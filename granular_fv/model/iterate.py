@@ -1,0 +1,36 @@
+"""What every balance law evaluates at the iterate q0 of one sweep."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from granular_fv.model.boundaries import WallClosures
+
+
+@dataclass
+class Iterate:
+    """The linearisation point of a sweep and the quantities shared by the laws.
+
+    Built by :meth:`granular_fv.model.engine.Engine.assemble`; the mass law adds
+    the mass flux (it carries the pressure smoothing), which momentum, energy
+    and orientation transport with.
+    """
+
+    q0: np.ndarray  # the iterate (NF, n)
+    old: np.ndarray  # the state at the start of the step (NF, n)
+    dt: float | None  # the step [s]; None: no transient Newton terms
+    t_new: float  # the time the step ends at [s]
+    face: np.ndarray  # face values (NF, faces), wall data included
+    viscous: np.ndarray  # K at the faces (2, 2, faces), Eq. 4
+    grad: np.ndarray  # L at the cells (n, 3, 3)
+    psi: np.ndarray  # relaxation parameter psi(nu) of Eq. 10 at the cells
+    wall: WallClosures  # the wall closures at q0, per side (2, ...)
+    wall_batch: WallClosures  # the same for the batch of perturbed wall-cell states
+    wall_states: np.ndarray  # that batch (NF, 2, 1 + k)
+    wall_steps: np.ndarray  # its steps (k, 2)
+    pressure_factor: np.ndarray | None = None  # p/(rho_p T) at the cells (mass law)
+    pressure_factor_slope: np.ndarray | None = None  # its nu-derivative (mass law)
+    mass_flux: np.ndarray | None = None  # rho_p (nu v_y + F) at the faces [kg/(m^2 s)]
+    mass_flux_divergence: np.ndarray | None = None  # its cell divergence

@@ -1,0 +1,63 @@
+"""Mass balance ``d nu/dt + d(nu v_y + F)/dy = 0`` (docs/physics.md section 2).
+
+==========================  ==========================================  ===================
+continuous term             FiPy term                                   implicit in
+==========================  ==========================================  ===================
+d nu/dt                     TransientTerm (nu, nu)                      nu
+d(nu v_y)/dy                CentralConvection (nu, nu) and (nu, v_y)    nu, v_y (Newton)
+pressure smoothing d F/dy   Diffusion (nu, nu), (nu, T); Convection     nu, T, G
+                            (nu, G); G = dp/dy is a tenth unknown
+==========================  ==========================================  ===================
+
+F = -D [dp/dy|compact - mean of the cell gradients G] is the Rhie & Chow (1983)
+pressure smoothing, D = xi dy / (rho_p c) with the sound-speed-like
+c = (T d pf/d nu)^(1/2) (docs/numerics.md, "Pressure smoothing").  No mass
+crosses a wall (v_y = 0 and F = 0 there).  The mass flux ``rho_p (nu v_y + F)``
+is what carries momentum and energy, so the mass law stores it on the iterate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granular_fv.numerics.fields import DPDY, NU, TEMP, VY
+from granular_fv.physics import closures
+
+
+def add_mass(engine, system, it) -> None:
+    """Mass balance rows; sets ``it.pressure_factor`` (and its slope) and ``it.mass_flux``."""
+    g, m = engine.geometry, engine.material
+    rho, q0 = m.density, it.q0
+    nu, temp = q0[NU], q0[TEMP]
+    nu_f, vy_f = it.face[NU], it.face[VY]
+    interior = g.interior
+    system.convection[NU, NU] += vy_f * interior
+    system.convection[NU, VY] += nu_f * interior
+    system.source[NU] += g.divergence(nu_f * vy_f * interior)
+    pf = closures.pressure_factor(nu, m.restitution, m.nu_c)
+    dpf = _pressure_factor_derivative(nu, m)
+    p = rho * temp * pf
+    p_nu_f = g.face_average(rho * temp * dpf)
+    c_temp_f = g.face_average(rho * pf)
+    # pressure smoothing (Rhie & Chow 1983): F = -D [dp/dy|compact - mean of the
+    # cell gradients G], with G an unknown of its own so that all of F is implicit
+    sound_f = np.sqrt(g.face_average(temp * dpf))
+    d_smooth = engine.sweep_settings.smoothing * g.dy / (rho * sound_f) * interior
+    smooth_flux = -d_smooth * (g.face_difference(p) - g.face_average(q0[DPDY]))
+    system.diffusion[NU, NU] += d_smooth * p_nu_f
+    system.diffusion[NU, TEMP] += d_smooth * c_temp_f
+    system.convection[NU, DPDY] += d_smooth
+    system.source[NU] += g.divergence(d_smooth * (g.face_difference(p)
+                                                  - p_nu_f * g.face_difference(nu)
+                                                  - c_temp_f * g.face_difference(temp)))
+    it.pressure_factor, it.pressure_factor_slope = pf, dpf
+    it.mass_flux = rho * (nu_f * vy_f * interior + smooth_flux)
+    it.mass_flux_divergence = g.divergence(it.mass_flux)
+
+
+def _pressure_factor_derivative(nu, m):
+    """d/d nu of closures.pressure_factor: 1 + 4(1+e) nu g0 + 2(1+e) nu^2 g0'."""
+    e = m.restitution
+    g0 = closures.radial_distribution(nu, m.nu_c)
+    dg0 = closures.radial_distribution_derivative(nu, m.nu_c)
+    return 1.0 + 2.0 * (1.0 + e) * (2.0 * nu * g0 + nu**2 * dg0)

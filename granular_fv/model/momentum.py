@@ -1,0 +1,78 @@
+"""Momentum balance ``rho_p nu Dv/Dt = -d sigma_iy/dy + rho_p nu g`` (x and y rows).
+
+==============================  =========================================  =======================
+continuous term                 FiPy term                                  implicit in
+==============================  =========================================  =======================
+rho nu dv/dt                    TransientTerm(rho nu)                      v; nu (Newton)
+rho nu v_y dv/dy                Convection by the mass flux with its       v (Picard in v_y),
+                                divergence as a cell source                nu, v_y (Newton)
+-d sigma_iy/dy, viscous part    Diffusion (v_i, v_k), K_ik = -d sigma_iy   v_x, v_y
+                                / d(dv_k/dy) (:mod:`~.viscous`, Eq. 4)
+same, through eta(nu, T), A     Convection (v_i, nu/T/A) + wall-cell terms nu, T, A (Newton)
+-dp/dy                          Convection (v_y, T), (v_y, nu); walls: G   T, nu, G (Newton)
+wall traction (Johnson-Jackson) wall-cell source                           nu, v_x, T, A (Newton)
+==============================  =========================================  =======================
+
+Gravity is :mod:`granular_fv.model.gravity`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granular_fv.model.boundaries import WALL_NEWTON_COLUMNS
+from granular_fv.model.pressure import add_pressure_gradient
+from granular_fv.numerics.fields import NU, VELOCITY_ROWS, VX, VY
+
+#: The two momentum rows as one slice.
+VELOCITIES = slice(VX, VY + 1)
+
+
+def add_momentum(engine, system, it) -> None:
+    """Momentum rows: inertia, the viscous and pressure fluxes, wall traction."""
+    g, m = engine.geometry, engine.material
+    rho, q0 = m.density, it.q0
+    nu = q0[NU]
+    k_face = it.viscous
+    for i, row in enumerate(VELOCITY_ROWS):
+        system.transient[row] = rho * nu
+        system.transported(row, it.mass_flux, it.mass_flux_divergence)
+        for k, col in enumerate(VELOCITY_ROWS):
+            system.diffusion[row, col] += k_face[i, k]
+    # Newton in nu, T and A of the viscous momentum flux sigma_iy, inside
+    # and on the walls (where the face state is the wall cell's)
+    dv_f = np.array([g.face_difference(q0[row]) for row in VELOCITY_ROWS])
+    wall_dv = engine.reconstruction.wall_gradients(q0, it.face)
+    cols, dk = engine.viscous.derivatives(it.face, k_face)  # dk (cols, 2, 2, faces)
+    dsigma = -np.einsum("cikf,kf->icf", dk, dv_f) * g.interior  # (2, cols, faces)
+    system.convection[VELOCITIES, cols] += dsigma
+    system.source[VELOCITIES] += g.divergence(np.einsum("icf,cf->if", dsigma,
+                                                        g.face_average(q0[cols])))
+    for side, (face, cell) in enumerate(zip(g.wall_faces, g.wall_cells, strict=True)):
+        boundary = engine.boundaries[side]
+        free = [c for c in cols if boundary.dirichlet(c) is None]  # K_wall uses data
+        inflow = np.einsum("cik,k->ic", dk[[cols.index(c) for c in free], :, :, face],
+                           wall_dv[side]) / g.dy
+        system.local_couplings(VELOCITIES, free, inflow, q0, cell)
+    add_pressure_gradient(engine, system, it, VY)
+    # free-slip / Johnson-Jackson walls: no viscous cross flux through the wall
+    for face, boundary in zip(g.wall_faces, engine.boundaries, strict=True):
+        if boundary.dirichlet(VX) is None:
+            system.diffusion[VX, VY, face] = 0.0
+    # Newton of the convective derivative in the transporting mass flux rho (nu v_y + F)
+    for col, slope_f in ((VY, rho * it.face[NU]), (NU, rho * it.face[VY])):
+        system.convective_coupling(VELOCITIES, col, slope_f * g.interior, q0)
+    if it.dt is not None:  # Newton in nu of the inertia rho nu dv/dt
+        for row in VELOCITY_ROWS:
+            rate_old = (q0[row] - it.old[row]) / it.dt
+            system.local_coupling(row, NU, -system.transient[row] / nu * rate_old, q0)
+    add_wall_sources(engine, system, it, VX, it.wall_batch.momentum(it.wall_states))
+
+
+def add_wall_sources(engine, system, it, row, total) -> None:
+    """Wall-cell sources ``total`` (sides, 1 + k) of ``row``: the value at q0 and Newton in
+    the wall cell's nu, v_x, T and A by one-sided differences of the batch."""
+    for side, cell in enumerate(engine.geometry.wall_cells):
+        system.source[row, cell] += total[side, 0]
+        slopes = (total[side, 1:] - total[side, 0]) / it.wall_steps[:, side]
+        system.local_couplings(row, list(WALL_NEWTON_COLUMNS), slopes, it.q0, cell)

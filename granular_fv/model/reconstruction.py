@@ -1,0 +1,126 @@
+"""Face values and velocity gradients of the cell state, the boundaries included.
+
+The balance laws evaluate fluxes with face values (arithmetic means inside,
+Dirichlet data or the wall cell's value on the walls) and the local terms
+(stress working, Eq. 10) with cell velocity gradients: Gauss gradients from
+face values inside; in the wall cells the second-order one-sided
+``(-4 v_w + 3 v_P + v_N)/(3 dy)`` through the wall value
+(``(v_N - v_P)/(2 dy)`` at a free-slip wall, zero gradient).  The wall value of
+v_x at a Johnson-Jackson wall follows the wall cell's state; its slopes
+``slip_slopes`` (refreshed every sweep) make the Newton couplings through the
+wall gradient exact (:meth:`Reconstruction.gradient_coupling`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granular_fv.model.boundaries import WALL_NEWTON_COLUMNS
+from granular_fv.numerics.fields import NF, VELOCITY_AXIS, VELOCITY_ROWS, VX
+
+#: The mesh coordinate is the physical y (docs/physics.md section 1).
+GRADIENT_AXIS = 1
+
+
+class Reconstruction:
+    """Face values and cell velocity gradients on ``geometry`` with ``boundaries``
+    (one per side, in the geometry's side order)."""
+
+    def __init__(self, geometry, boundaries):
+        self.geometry = geometry
+        self.boundaries = tuple(boundaries)
+        # d v_w/d q_col (WALL_NEWTON_COLUMNS, sides) in the wall cells, refreshed each sweep
+        self.slip_slopes = np.zeros((len(WALL_NEWTON_COLUMNS), len(self.boundaries)))
+
+    def face_state(self, q: np.ndarray, slip: np.ndarray | None = None) -> np.ndarray:
+        """Face values of all fields (NF, faces): averages, Dirichlet data on walls,
+        ``slip`` (per side) as the v_x wall value where v_x has no Dirichlet datum."""
+        g = self.geometry
+        qf = np.empty((NF, g.n_faces))
+        bottom, top = self.boundaries
+        for row in range(NF):
+            b, t = bottom.dirichlet(row), top.dirichlet(row)
+            if row == VX and slip is not None:
+                b = slip[0] if b is None else b
+                t = slip[1] if t is None else t
+            qf[row] = g.face_average(q[row], b, t)
+        return qf
+
+    def velocity_gradient(self, q: np.ndarray, qf: np.ndarray) -> np.ndarray:
+        """L (n, 3, 3) at cells: only dv_x/dy and dv_y/dy (see the module docstring)."""
+        g = self.geometry
+        grad = np.zeros((g.n, 3, 3))
+        if g.n < 2:
+            for row in VELOCITY_ROWS:
+                grad[:, VELOCITY_AXIS[row], GRADIENT_AXIS] = g.cell_gradient(qf[row])
+            return grad
+        for row in VELOCITY_ROWS:
+            d = g.cell_gradient(qf[row])
+            for side, (cell, nb, face, sign) in enumerate(((0, 1, 0, 1.0), (-1, -2, -1, -1.0))):
+                if row == VX and self.boundaries[side].zero_shear_gradient:
+                    d[cell] = sign * (q[row, nb] - q[row, cell]) / (2.0 * g.dy)
+                else:
+                    d[cell] = sign * (-4.0 * qf[row, face] + 3.0 * q[row, cell]
+                                      + q[row, nb]) / (3.0 * g.dy)
+            grad[:, VELOCITY_AXIS[row], GRADIENT_AXIS] = d
+        return grad
+
+    def wall_gradients(self, q0, qf) -> np.ndarray:
+        """(v_w - v_P)/(dy/2) (inward, per velocity component) at the two walls.
+
+        Zero for components without Dirichlet data there (FiPy adds no flux).
+        """
+        g = self.geometry
+        out = np.zeros((2, len(VELOCITY_ROWS)))
+        for side, (cell, face) in enumerate(zip(g.wall_cells, g.wall_faces, strict=True)):
+            for k, row in enumerate(VELOCITY_ROWS):
+                if self.boundaries[side].dirichlet(row) is not None:
+                    out[side, k] = (qf[row, face] - q0[row, cell]) / (0.5 * g.dy)
+        return out
+
+    def wall_gradient_weights(self, row, side):
+        """d(dv/dy at the wall cell)/d(v at the wall cell, v at its neighbour), per
+        :meth:`velocity_gradient` (bottom side 0, top side 1)."""
+        sign, dy = (1.0, -1.0)[side], self.geometry.dy
+        if row == VX and self.boundaries[side].zero_shear_gradient:
+            return -sign / (2.0 * dy), sign / (2.0 * dy)
+        # (-4 v_w + 3 v_P + v_N)/(3 dy); at a Johnson-Jackson wall v_w follows v_P
+        slip = self.slip_slopes[WALL_NEWTON_COLUMNS.index(VX), side] if row == VX else 0.0
+        return sign * (3.0 - 4.0 * slip) / (3.0 * dy), sign / (3.0 * dy)
+
+    def gradient_coupling(self, system, row, col, slope, q0) -> None:
+        """Make ``slope * d q_col/dy`` in equation(s) ``row`` implicit, keeping its value.
+
+        Written as ``d(slope q)/dy - q d slope/dy`` (a central convection term
+        and a cell source, zero flux on the walls), minus the same operator at
+        q0 as an explicit source.  In the two wall cells that form differs from
+        the derivative of the one-sided wall gradient (:meth:`velocity_gradient`);
+        the difference is added there (in the wall cell and for its neighbour),
+        so the Jacobian is exact.  ``row`` is one row (slope (n,)) or a slice of
+        rows (slope (rows, n)).
+        """
+        g, n = self.geometry, self.geometry.n
+        slope_f = g.face_average(slope) * g.interior
+        div_slope = g.divergence(slope_f)
+        system.convection[row, col] -= slope_f
+        system.source_matrix[row, col] -= div_slope
+        system.source[row] -= g.divergence(slope_f * g.face_average(q0[col])) - q0[col] * div_slope
+        if n < 3 or col not in VELOCITY_ROWS:
+            return
+        # one-sided couplings of the two wall cells to their neighbours (faces 1 and n-1)
+        alpha = np.zeros(np.shape(slope_f))  # wall cell 0 <- cell 1
+        beta = np.zeros(np.shape(slope_f))  # wall cell n-1 <- cell n-2
+        walls = ((0, 1, 1.0, alpha), (n - 1, n - 1, -1.0, beta))  # cell, face, sign, target
+        for side, (cell, face, sign, target) in enumerate(walls):
+            d_own, d_nb = self.wall_gradient_weights(col, side)
+            generic = sign * slope_f[..., face] / (2.0 * g.dy)  # of the form above: -/+ for P/N
+            system.local_coupling(row, col, slope[..., cell] * d_own + generic, q0, cell)
+            # the source is on the right-hand side: its coupling enters the left with a minus
+            target[..., face] = -(slope[..., cell] * d_nb - generic)
+            if col == VX and np.any(self.slip_slopes[:, side]):
+                # v_w of a Johnson-Jackson wall moves with the wall cell's state
+                others = [k for k, c in enumerate(WALL_NEWTON_COLUMNS) if c != VX]
+                d_grad = sign * (-4.0 / (3.0 * g.dy)) * self.slip_slopes[others, side]
+                system.local_couplings(row, [WALL_NEWTON_COLUMNS[k] for k in others],
+                                       np.multiply.outer(slope[..., cell], d_grad), q0, cell)
+        system.face_pair_coupling(row, col, alpha, beta, q0)

@@ -1,0 +1,75 @@
+"""The viscous momentum flux of Eq. 4 as coefficients of the velocity gradients.
+
+In 1D along y only ``dv_x/dy`` and ``dv_y/dy`` are non-zero, and the stress
+of Eq. 4 of the letter is linear in them, linear in (eta, lambda) and affine in
+the five A components:
+
+    K[i, k] = -d sigma_iy / d(dv_k/dy) = eta (B_0 + sum_j A_j B_j) + lambda B_lambda
+
+so evaluating :func:`granular_fv.physics.stress.stress` at unit values once gives
+K exactly for any state (:class:`ViscousFlux`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granular_fv.model.reconstruction import GRADIENT_AXIS
+from granular_fv.numerics.fields import A_ROWS, NU, TEMP, VELOCITY_AXIS, VELOCITY_ROWS
+from granular_fv.physics import closures
+from granular_fv.physics.material import Material
+from granular_fv.physics.stress import stress
+from granular_fv.physics.tensors import unpack_orientation
+
+#: Step of the central differences in nu (closures are smooth away from nu = 0.4).
+H_NU = 1e-7
+
+
+class ViscousFlux:
+    """K = -d sigma_iy / d(dv_k/dy) (2, 2, ...) for a material (Eq. 4)."""
+
+    def __init__(self, material: Material):
+        self.material = material
+        alpha = material.alpha
+
+        def k_of(a5, eta, lam):
+            a = unpack_orientation(np.asarray(a5, float))
+            k = np.empty((2, 2))
+            for kcol, col in enumerate(VELOCITY_ROWS):
+                unit = np.zeros((3, 3))
+                unit[VELOCITY_AXIS[col], GRADIENT_AXIS] = 1.0
+                d = 0.5 * (unit + unit.T)
+                sig = stress(d, a, 0.0, eta, lam, alpha) - stress(0 * d, a, 0.0, eta, lam, alpha)
+                for irow, row in enumerate(VELOCITY_ROWS):
+                    k[irow, kcol] = -sig[VELOCITY_AXIS[row], GRADIENT_AXIS]
+            return k
+
+        zero = np.zeros(5)
+        self.b0 = k_of(zero, 1.0, 0.0)
+        self.bj = np.array([k_of(np.eye(5)[j], 1.0, 0.0) - self.b0 for j in range(5)])
+        self.blam = k_of(zero, 0.0, 1.0)
+
+    def coefficients(self, nu, temperature, a5) -> np.ndarray:
+        """K[i, k] (2, 2, ...) at states (nu, T, the five A components (5, ...))."""
+        m = self.material
+        eta = closures.shear_viscosity(nu, temperature, m)
+        lam = closures.bulk_viscosity(nu, temperature, m)
+        shape = np.einsum("jik,j...->ik...", self.bj, np.asarray(a5, float))
+        shape += self.b0.reshape(self.b0.shape + (1,) * (shape.ndim - 2))
+        return eta * shape + lam * np.multiply.outer(self.blam, np.ones(np.shape(nu)))
+
+    def derivatives(self, qf, k_face):
+        """The columns (nu, T, the five A components) and dK/d q_col (cols, 2, 2, faces)
+        at the face states qf.
+
+        Exact in A (K is affine in A) and T (K scales with T^(1/2)); a central
+        difference in nu, both states evaluated as one batch.
+        """
+        nu, temp, a5 = qf[NU], qf[TEMP], qf[A_ROWS]
+        eta = closures.shear_viscosity(nu, temp, self.material)
+        pm = np.array([H_NU, -H_NU])[:, None]
+        k_pm = self.coefficients(nu + pm, np.broadcast_to(temp, (2,) + temp.shape),
+                                 np.broadcast_to(a5[:, None], (5, 2) + temp.shape))
+        cols = [NU, TEMP] + list(range(A_ROWS.start, A_ROWS.stop))
+        return cols, np.concatenate([[(k_pm[:, :, 0] - k_pm[:, :, 1]) / (2.0 * H_NU),
+                                      k_face / (2.0 * temp)], eta * self.bj[..., None]])
