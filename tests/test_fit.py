@@ -14,9 +14,11 @@ import pytest
 from helpers import ROOT, cli
 
 from granular_fv.errors import InputError
+from granular_fv.physics import closures, orientation
 from granular_fv.physics.material import Material
 from granular_fv.physics.orientation import OrientationParameters
 from granular_fv.problems.homogeneous_shear import HomogeneousShear
+from granular_fv.workflows import fit
 from granular_fv.workflows.fit import (
     alignment_parameter_form,
     fit_measurements,
@@ -44,6 +46,26 @@ def test_batched_steady_orientation_matches_homogeneous_solver():
                                    OrientationParameters(phi[i], psi[i]), 0.4, 50.0,
                                    "prescribed", tstar[i])
         np.testing.assert_allclose(a5[i], problem.steady_state()[1], atol=1e-12)
+
+
+def test_fit_uses_the_physics_forms_and_closures():
+    """The phi/psi forms, the letter's start values and eta are those of granular_fv.physics."""
+    assert fit.alignment_parameter_form is orientation.alignment_parameter_form
+    assert fit.relaxation_parameter_form is orientation.relaxation_parameter_form
+    pro, obl, b = fit._letter_values(list(fit.LETTER_START), list(fit.LETTER_START.values()))
+    r, nu = np.linspace(-0.8, 0.8, 9), np.linspace(0.2, 0.6, 9)
+    np.testing.assert_array_equal(alignment_parameter_form(r, pro, obl),
+                                  orientation.alignment_parameter_fit(r))
+    np.testing.assert_array_equal(relaxation_parameter_form(nu, r, b),
+                                  orientation.relaxation_parameter_fit(nu, r))
+    # eta/(rho_p d T^(1/2)) from the dimensional closure, row by row
+    nu, e = np.array([0.3, 0.45, 0.6]), np.array([0.8, 0.95, 0.9])
+    a5 = steady_orientation([0.3, -0.2, 0.5], [0.4, 0.8, 0.2], [1.0, 2.0, 0.5])
+    eta = [closures.shear_viscosity(n, 4.0, Material(3.0, 0.5, r, 0.0, 1.0, 0.67))
+           / (3.0 * 0.5 * 2.0) for n, r in zip(nu, e, strict=True)]
+    a_sum = a5[:, 0] + a5[:, 1] - 2 / 3
+    np.testing.assert_allclose(fit.dimensionless_viscosity(nu, e, 0.67, a5, 0.7),
+                               np.array(eta) * (1 - 3 * 0.7 * a_sum), rtol=1e-14)
 
 
 def _constant_data(seed):

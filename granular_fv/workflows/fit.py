@@ -40,8 +40,19 @@ from scipy.optimize import least_squares
 
 from granular_fv.errors import InputError
 from granular_fv.physics import closures
+from granular_fv.physics.invariants import orientation_admissible
 from granular_fv.physics.material import Material
-from granular_fv.physics.orientation import OrientationParameters, alignment, orientation_rate
+from granular_fv.physics.orientation import (
+    PHI_FIT_OBLATE,
+    PHI_FIT_PROLATE,
+    PSI_FIT,
+    OrientationParameters,
+    alignment,
+    alignment_parameter_form,
+    orientation_rate,
+    orientation_rate_jacobian,
+    relaxation_parameter_form,
+)
 from granular_fv.physics.stress import simple_shear_stress
 from granular_fv.physics.tensors import simple_shear_gradient, unpack_orientation
 from granular_fv.problems.homogeneous_shear import HomogeneousShear
@@ -54,9 +65,9 @@ OPTIONAL_COLUMNS = ("e_n", "S_err", "theta_err", *STRESS_COLUMNS, "stress_err")
 #: Default measurement scales (standard deviations) when the data give none.
 DEFAULT_SIGMA = {"S": 0.01, "theta": 1.0, "stress": 0.02}  # S, theta [deg], relative stress
 #: Starting values of the letter form: the Fig. 2 caption.
-LETTER_START = {"a1_prolate": 0.75, "a2_prolate": 4.0, "a3_prolate": 1.4, "a4_prolate": 0.05,
-                "a1_oblate": 0.75, "a2_oblate": -6.8, "a3_oblate": 2.5, "a4_oblate": 0.05,
-                "b1": 0.2, "b2": -3.5, "b3": 2.55}
+LETTER_START = {**{f"a{i}_prolate": v for i, v in enumerate(PHI_FIT_PROLATE, start=1)},
+                **{f"a{i}_oblate": v for i, v in enumerate(PHI_FIT_OBLATE, start=1)},
+                **{f"b{i}": v for i, v in enumerate(PSI_FIT, start=1)}}
 LETTER_BOUNDS = {"a1": (0.0, 5.0), "a2": (-100.0, 100.0), "a3": (0.05, 10.0),
                  "a4": (-5.0, 5.0), "b1": (1e-8, 100.0), "b2": (-20.0, 20.0),
                  "b3": (0.0, 20.0)}
@@ -141,7 +152,10 @@ def steady_orientation(phi, psi, tstar, tol: float = 1e-13, max_iter: int = 50) 
     ``phi``, ``psi`` (dimensionless) and ``tstar`` = T/(d gamma_dot)^2 are
     arrays (n,); returns A as five components (n, 5).  Batched Newton on
     (A_xx, A_yy, A_xy) (A_xz = A_yz = 0 in simple shear) from the isotropic
-    state; rows that do not converge are solved by
+    state, with the exact Jacobian of Eq. 10
+    (:func:`granular_fv.physics.orientation.orientation_rate_jacobian`); rows
+    that do not converge to an admissible A
+    (:func:`granular_fv.physics.invariants.orientation_admissible`) are solved by
     :meth:`granular_fv.problems.homogeneous_shear.HomogeneousShear.steady_state`.
     """
     phi, psi, tstar = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in
@@ -149,24 +163,25 @@ def steady_orientation(phi, psi, tstar, tol: float = 1e-13, max_iter: int = 50) 
     phi, psi, tstar = phi.ravel(), psi.ravel(), tstar.ravel()
     n = phi.size
     l = simple_shear_gradient(1.0)
+    # A is affine in the unknowns x: A(x) = A(0) + sum_k x_k E_k
+    directions = unpack_orientation(np.eye(5)[:3]) - unpack_orientation(np.zeros(5))
+    rows, cols = (0, 1, 0), (0, 1, 1)  # the equations: (A_xx, A_yy, A_xy) of DA/Dt
 
-    def rate(x):
+    def orientation_of(x):
         a5 = np.zeros((n, 5))
         a5[:, :3] = x
-        da = orientation_rate(unpack_orientation(a5), l, tstar, 1.0, phi[:, None, None],
-                              psi)
-        return np.stack([da[:, 0, 0], da[:, 1, 1], da[:, 0, 1]], axis=-1)
+        return unpack_orientation(a5)
+
+    def rate(x):
+        da = orientation_rate(orientation_of(x), l, tstar, 1.0, phi[:, None, None], psi)
+        return da[:, rows, cols]
 
     x = np.tile([1 / 3, 1 / 3, 0.0], (n, 1))
     converged = np.zeros(n, bool)
     for _ in range(max_iter):
         f = rate(x)
-        jac = np.empty((n, 3, 3))
-        h = 1e-7
-        for k in range(3):
-            xp = x.copy()
-            xp[:, k] += h
-            jac[:, :, k] = (rate(xp) - f) / h
+        jac = orientation_rate_jacobian(orientation_of(x), l, tstar, 1.0, phi, psi,
+                                        directions)[:, :, rows, cols].swapaxes(1, 2)
         try:
             step = np.linalg.solve(jac, -f[..., None])[..., 0]
         except np.linalg.LinAlgError:
@@ -178,8 +193,7 @@ def steady_orientation(phi, psi, tstar, tol: float = 1e-13, max_iter: int = 50) 
     a5 = np.zeros((n, 5))
     a5[:, :3] = x
     resid = np.max(np.abs(rate(x)), axis=1)
-    lam = np.linalg.eigvalsh(unpack_orientation(a5))
-    bad = ~((resid < 1e-10) & (lam[:, 0] > -1e-10) & np.all(np.isfinite(x), axis=1))
+    bad = ~((resid < 1e-10) & orientation_admissible(unpack_orientation(a5)))
     for i in np.flatnonzero(bad):
         problem = HomogeneousShear(Material(1.0, 1.0), OrientationParameters(phi[i], psi[i]),
                                    0.5, 1.0, "prescribed", float(tstar[i]))
@@ -195,24 +209,14 @@ def predicted_alignment(phi, psi, tstar) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 def dimensionless_viscosity(nu, restitution, nu_c, a5, alpha) -> np.ndarray:
-    """tau/(rho_p d T^(1/2) gamma_dot) of Eq. 11 with eta of Eq. 3 (closures)."""
-    nu = np.asarray(nu, dtype=float)
-    eta = np.array([closures.shear_viscosity(n, 1.0, Material(1.0, 1.0, float(e), 0.0, 1.0,
-                                                              nu_c))
-                    for n, e in zip(np.ravel(nu), np.ravel(restitution), strict=True)])
+    """tau/(rho_p d T^(1/2) gamma_dot) of Eq. 11 with eta of Eq. 3 (closures).
+
+    eta/(rho_p d T^(1/2)) is :func:`granular_fv.physics.closures.shear_viscosity_factor`
+    and tau of Eq. 11 :func:`granular_fv.physics.stress.simple_shear_stress`.
+    """
+    eta = closures.shear_viscosity_factor(np.asarray(nu, dtype=float),
+                                          np.asarray(restitution, dtype=float), nu_c)
     return simple_shear_stress(eta, 1.0, unpack_orientation(a5), alpha)
-
-
-def alignment_parameter_form(r_g, a_prolate, a_oblate):
-    """phi(r_g) = a1 atan(a2 |r_g|^a3 + a4) (Fig. 2 caption), a's by sign of r_g."""
-    r = np.asarray(r_g, dtype=float)
-    a = np.where(r[:, None] >= 0.0, np.asarray(a_prolate), np.asarray(a_oblate))
-    return a[:, 0] * np.arctan(a[:, 1] * np.abs(r) ** a[:, 2] + a[:, 3])
-
-
-def relaxation_parameter_form(nu, r_g, b):
-    """psi(nu, r_g) = b1 nu^b2 (1 - |r_g|)^b3 (Fig. 2 caption)."""
-    return b[0] * np.asarray(nu) ** b[1] * (1.0 - np.abs(np.asarray(r_g))) ** b[2]
 
 
 def _wrap_degrees(d):
