@@ -8,7 +8,9 @@ from granular_fv.physics import closures
 from granular_fv.physics.material import Material
 from granular_fv.physics.orientation import OrientationParameters, check_orientation
 from granular_fv.physics.tensors import unpack_orientation
-from granular_fv.problems.homogeneous_shear import ISOTROPIC, HomogeneousShear, homogeneous_rates
+from granular_fv.physics import balance
+from granular_fv.physics.fields import A_ROWS, NU, TEMP
+from granular_fv.problems.homogeneous_shear import ISOTROPIC, HomogeneousShear
 
 MAT = Material(density=2500.0, diameter=1e-3, restitution=0.9, aspect_ratio=0.5)
 
@@ -17,11 +19,13 @@ def test_haff_cooling_and_orientation_decay():
     """v = 0: T = T0/(1 + t/t0)^2 and A' = A'0 (1 + t/t0)^(-psi sqrt(pi)/(4 (1-e^2) nu g0))."""
     nu, t0_temp, psi = 0.3, 0.04, 0.35
     a0 = np.array([0.5, 0.3, 0.1, 0.05, -0.02])
-    zero = np.zeros((3, 3))
+    constants = OrientationParameters(phi=0.7, psi=psi)
 
-    def rhs(_t, x):
-        dt, da = homogeneous_rates(nu, x[0], x[1:], zero, MAT, 0.7, psi)
-        return np.concatenate([[dt], da])
+    def rhs(_t, x):  # the balance laws at rest: no gradients, no flux divergence
+        q = np.zeros(9)
+        q[NU], q[TEMP], q[A_ROWS] = nu, x[0], x[1:]
+        rate = balance.rates(q, np.zeros(9), 0.0, MAT, constants)
+        return np.concatenate([[rate[TEMP]], rate[A_ROWS]])
 
     g0 = closures.radial_distribution(nu)
     e = MAT.restitution

@@ -1,14 +1,23 @@
-"""Names and storage order of the nine unknowns of the finite-volume engine."""
+"""Storage order of the engine's unknowns: the nine fields and the auxiliary G.
 
-FIELDS: tuple[str, ...] = ("nu", "vx", "vy", "T", "Axx", "Ayy", "Axy", "Axz", "Ayz")
-IDX: dict[str, int] = {name: k for k, name in enumerate(FIELDS)}
-NU, VX, VY, TEMP = IDX["nu"], IDX["vx"], IDX["vy"], IDX["T"]
-A_ROWS = slice(IDX["Axx"], IDX["Ayz"] + 1)
-VELOCITY_ROWS = (VX, VY)
-#: Physical velocity component of each velocity row (x = 0, y = 1).
-VELOCITY_AXIS = {VX: 0, VY: 1}
-#: The engine also carries G = dp/dy at cells [Pa/m], the auxiliary unknown of
-#: the pressure smoothing (stored in snapshots as ``dpdy`` for exact restarts).
+The nine fields are :mod:`granular_fv.physics.fields`; the engine also carries
+G = dp/dy at cells [Pa/m], the auxiliary unknown of the pressure smoothing
+(stored in snapshots as ``dpdy`` for exact restarts).
+"""
+
+from granular_fv.physics.fields import (  # noqa: F401  (re-exported for the engine)
+    A_COMPONENTS,
+    A_ROWS,
+    FIELDS,
+    IDX,
+    NU,
+    TEMP,
+    VELOCITY_AXIS,
+    VELOCITY_ROWS,
+    VX,
+    VY,
+)
+
 ENGINE_FIELDS: tuple[str, ...] = FIELDS + ("dpdy",)
 DPDY = len(FIELDS)
 NF = len(ENGINE_FIELDS)

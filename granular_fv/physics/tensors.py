@@ -10,7 +10,8 @@ Conventions (written once; docs/physics.md repeats them):
 * Stress is positive in compression (the letter's sign); the shear stress is
   ``tau = -sigma_xy``.
 * The orientation tensor A (Eq. 1 of the letter) is symmetric with tr A = 1.
-  Its five independent components, in this order, are
+  Its five independent components, in this order (their names:
+  :data:`granular_fv.physics.fields.A_COMPONENTS`), are
   ``A_xx, A_yy, A_xy, A_xz, A_yz``; ``A_zz = 1 - A_xx - A_yy``.
   ``A' = A - I/3``.
 
@@ -21,9 +22,6 @@ indices are the trailing two axes.
 from __future__ import annotations
 
 import numpy as np
-
-#: Names of the five independent orientation components, in storage order.
-A_COMPONENTS: tuple[str, ...] = ("Axx", "Ayy", "Axy", "Axz", "Ayz")
 
 IDENTITY = np.eye(3)
 #: The five components of the isotropic orientation A = I/3.

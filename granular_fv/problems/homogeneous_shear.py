@@ -1,8 +1,9 @@
 """Homogeneous simple shear ``v_x = shear_rate * y``: no space, T and A only.
 
-The energy balance (SPEC section 3.1) without gradients,
-``(3/2) rho_p nu dT/dt = -sigma:D - Gamma``, and Eq. 10 of the letter for A,
-in the frame of :mod:`granular_fv.physics.tensors`.  Two temperature modes:
+The balance laws of :mod:`granular_fv.physics.balance` for uniform fields:
+the energy balance ``(3/2) rho_p nu dT/dt = -sigma:D - Gamma`` and Eq. 10 of
+the letter for A, in the frame of :mod:`granular_fv.physics.tensors`
+(docs/physics.md section 6).  Two temperature modes:
 ``balance`` evolves T; ``prescribed`` holds T = T* (d gamma_dot)^2.
 
 The state vector is scaled: ``x = [T/(d gamma_dot)^2, A_xx, A_yy, A_xy, A_xz,
@@ -19,42 +20,12 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
-from granular_fv.physics import closures
+from granular_fv.physics import balance, closures
 from granular_fv.physics.derived import derived_fields
+from granular_fv.physics.fields import A_ROWS, FIELDS, NU, TEMP, VX
 from granular_fv.physics.material import Material
-from granular_fv.physics.orientation import (
-    OrientationParameters,
-    check_orientation,
-    orientation_rate,
-)
-from granular_fv.physics.stress import simple_shear_stress, stress, stress_working
-from granular_fv.physics.tensors import (
-    ISOTROPIC,
-    kinematics,
-    pack_orientation,
-    simple_shear_gradient,
-    unpack_orientation,
-)
-
-
-def homogeneous_rates(nu, temperature, a_components, velocity_gradient, material: Material,
-                      phi: float, psi: float):
-    """Rates of a spatially uniform state with a uniform velocity gradient L.
-
-    ``dT/dt = (-sigma:D - Gamma) / ((3/2) rho_p nu)`` [m^2/s^3] (energy balance
-    of SPEC section 3.1 without gradients) and ``dA5/dt`` from Eq. 10 [1/s].
-    """
-    m = material
-    d, _ = kinematics(velocity_gradient)
-    a = unpack_orientation(a_components)
-    da = pack_orientation(orientation_rate(a, velocity_gradient, temperature, m.diameter,
-                                           phi, psi))
-    sigma = stress(d, a, closures.pressure(nu, temperature, m),
-                   closures.shear_viscosity(nu, temperature, m),
-                   closures.bulk_viscosity(nu, temperature, m), m.alpha)
-    production = stress_working(sigma, d)
-    dissipation = closures.collisional_dissipation(nu, temperature, m)
-    return (production - dissipation) / (1.5 * m.density * nu), da
+from granular_fv.physics.orientation import OrientationParameters, check_orientation
+from granular_fv.physics.tensors import ISOTROPIC, simple_shear_gradient, unpack_orientation
 
 
 class SteadyStateError(RuntimeError):
@@ -108,10 +79,18 @@ class HomogeneousShear:
     # -- right-hand side ----------------------------------------------------
 
     def rates(self, temperature, a_components):
-        """(dT/dt [m^2/s^3], dA5/dt [1/s]) for the homogeneous state."""
-        dtemp, da = homogeneous_rates(self.nu, temperature, a_components,
-                                      simple_shear_gradient(self.shear_rate), self.material,
-                                      self.phi, self.psi)
+        """(dT/dt [m^2/s^3], dA5/dt [1/s]) for the homogeneous state(s): the balance
+        laws of :func:`granular_fv.physics.balance.rates` with uniform fields and the
+        uniform shear rate dv_x/dy = gamma_dot."""
+        temperature = np.asarray(temperature, dtype=float)
+        a5 = np.asarray(a_components, dtype=float)
+        q = np.zeros((len(FIELDS),) + temperature.shape)
+        q[NU], q[TEMP] = self.nu, temperature
+        q[A_ROWS] = np.moveaxis(a5, -1, 0)
+        dq = np.zeros_like(q)
+        dq[VX] = self.shear_rate
+        out = balance.rates(q, dq, 0.0, self.material, self.orientation)
+        dtemp, da = out[TEMP], np.moveaxis(out[A_ROWS], 0, -1)
         return (dtemp if self.evolves_temperature else 0.0 * dtemp), da
 
     def scaled_rhs(self, _s, x) -> np.ndarray:
@@ -166,41 +145,25 @@ class HomogeneousShear:
     def _log_rhs_function(self):
         """d/ds of ``[ln T*, A5]`` (balance) or ``A5`` (prescribed), s = gamma_dot t.
 
-        The same equations as :meth:`scaled_rhs`, written in the scaled
-        variables with the nu-dependent closure factors evaluated once:
-
-        * Eq. 10 with unit shear rate and ``T^(1/2)/(d gamma_dot) = T*^(1/2)``;
-        * energy: ``d ln T*/ds = [f_eta T*^(1/2) (1 - 3 alpha (A'_xx + A'_yy))
-          - f_Gamma T*^(3/2)] / ((3/2) nu T*)`` with f_eta = eta/(rho_p d T^(1/2))
-          and f_Gamma = Gamma d/(rho_p T^(3/2)); the stress working -sigma:D
-          in simple shear is tau gamma_dot with tau from Eq. 11.
-
-        Working in ln T* keeps T > 0 for every trial of the root finder or of
-        the implicit integrator (SPEC 3.2: keep T > 0 whatever the sign).
+        The same equations as :meth:`scaled_rhs` (:meth:`rates`) in the variable
+        ln T*: working in ln T* keeps T > 0 for every trial of the root finder or
+        of the implicit integrator (docs/physics.md section 3: keep T > 0 whatever
+        the sign of the working).
         """
-        m = self.material
-        unit_shear = simple_shear_gradient(1.0)
-        phi, psi, nu = self.phi, self.psi, self.nu
-        f_eta = float(closures.shear_viscosity_factor(nu, m.restitution, m.nu_c))
-        f_gamma = float(closures.dissipation_factor(nu, m.restitution, m.nu_c))
-        bound = self._LOG_TSTAR_BOUND
+        g, bound = self.shear_rate, self._LOG_TSTAR_BOUND
 
         if not self.evolves_temperature:
-            tstar = float(self.tstar)
+            temperature = float(self.tstar) * self.temperature_scale
 
             def rhs(_s, y):
-                a = unpack_orientation(y)
-                return pack_orientation(orientation_rate(a, unit_shear, tstar, 1.0, phi, psi))
+                return self.rates(temperature, y)[1] / g
 
             return rhs
 
         def rhs(_s, y):
-            tstar = np.exp(min(max(y[0], -bound), bound))
-            a = unpack_orientation(y[1:])
-            da = pack_orientation(orientation_rate(a, unit_shear, tstar, 1.0, phi, psi))
-            tau = simple_shear_stress(f_eta * np.sqrt(tstar), 1.0, a, m.alpha)
-            dlog = (tau - f_gamma * tstar**1.5) / (1.5 * nu * tstar)
-            return np.concatenate([[dlog], da])
+            temperature = np.exp(min(max(y[0], -bound), bound)) * self.temperature_scale
+            dtemp, da = self.rates(temperature, y[1:])
+            return np.concatenate([[dtemp / (temperature * g)], da / g])
 
         return rhs
 
@@ -253,8 +216,9 @@ class HomogeneousShear:
     def sphere_tstar(self) -> float:
         """Steady T/(d gamma_dot)^2 of plain kinetic theory, 2J/(15(1-e^2)).
 
-        Infinite for e = 1 (no dissipation); returns the prescribed T* in
-        prescribed mode.
+        For e = 1 there is no steady sheared state (T grows without bound) and 1
+        is returned, a start value for the steady solve; in prescribed mode the
+        prescribed T*.
         """
         if not self.evolves_temperature:
             return float(self.tstar)

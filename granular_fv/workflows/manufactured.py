@@ -1,10 +1,10 @@
 """Manufactured solutions for verifying the finite-volume engine (1D, along y).
 
 A manufactured state q*(y, t) is chosen (smooth, non-trivial in all nine
-fields, admissible everywhere); the continuous balance laws of SPEC section
-3.1 are evaluated on it pointwise with the physics functions
-(:mod:`closures`, :mod:`orientation`, :mod:`stress`) and the residual is fed
-to the engine as a volumetric source.  The engine must then reproduce q* with
+fields, admissible everywhere); the continuous balance laws
+(:func:`granular_fv.physics.balance.rates`, the one pointwise statement of
+them) are evaluated on it and the residual is fed to the engine as a
+volumetric source.  The engine must then reproduce q* with
 its order of accuracy.  Spatial derivatives of the fields are analytic;
 derivatives of the fluxes (sigma_iy, kappa dT/dy) are taken by sixth-order
 central differences of the analytic flux, whose error (~1e-13) is far below
@@ -19,11 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from granular_fv.numerics.fields import A_ROWS, DPDY, NF, NU, TEMP, VX, VY
-from granular_fv.physics import closures
+from granular_fv.physics import balance
 from granular_fv.physics.material import Material
-from granular_fv.physics.orientation import OrientationParameters, orientation_rate
-from granular_fv.physics.stress import stress, stress_working
-from granular_fv.physics.tensors import pack_orientation, unpack_orientation
+from granular_fv.physics.orientation import OrientationParameters
 
 #: Sixth-order central difference weights for d/dy at offsets -3..3.
 _D6 = np.array([-1.0, 9.0, -45.0, 0.0, 45.0, -9.0, 1.0]) / 60.0
@@ -80,7 +78,9 @@ class ManufacturedState:
 
 
 class ManufacturedSource:
-    """Volumetric source that makes q* an exact solution of the continuous equations."""
+    """Volumetric source that makes q* an exact solution of the continuous equations:
+    the engine's rows (:func:`~granular_fv.physics.balance.conserved_weights`) times
+    ``dq*/dt - rates(q*)`` of :func:`granular_fv.physics.balance.rates`."""
 
     def __init__(self, state: ManufacturedState, material: Material,
                  orientation: OrientationParameters, gravity=(0.0, 0.0),
@@ -89,56 +89,27 @@ class ManufacturedSource:
         self.material = material
         self.orientation = orientation
         self.gravity = np.asarray(gravity, float)
-        self.phi = float(orientation.alignment(material.aspect_ratio))
-        self.orientation_diffusivity = orientation_diffusivity
-        self.density_gradient_flux = density_gradient_flux
+        self.extensions = balance.Extensions(orientation_diffusivity, density_gradient_flux)
 
-    def _flux(self, y, t):
-        """(sigma_xy, sigma_yy, kappa dT/dy [+ mu dnu/dy], D_A dA/dy (5)) at points y."""
-        m = self.material
-        q, dq, _ = self.state.fields(y, t)
-        a = unpack_orientation(q[A_ROWS].T)
-        grad = np.zeros((len(y), 3, 3))
-        grad[:, 0, 1], grad[:, 1, 1] = dq[VX], dq[VY]
-        d = 0.5 * (grad + np.swapaxes(grad, -1, -2))
-        sigma = stress(d, a, closures.pressure(q[NU], q[TEMP], m),
-                       closures.shear_viscosity(q[NU], q[TEMP], m),
-                       closures.bulk_viscosity(q[NU], q[TEMP], m), m.alpha)
-        heat = closures.conductivity(q[NU], q[TEMP], m) * dq[TEMP]
-        if self.density_gradient_flux:
-            heat = heat + closures.density_gradient_heat_coefficient(q[NU], q[TEMP], m) * dq[NU]
-        return np.concatenate([[sigma[:, 0, 1], sigma[:, 1, 1], heat],
-                               self.orientation_diffusivity * dq[A_ROWS]])
+    def flux_divergence(self, y, t):
+        """d/dy of :func:`~granular_fv.physics.balance.y_fluxes` of q* (sixth order)."""
+        h = 1e-3 * self.state.height
+        return sum(w * balance.y_fluxes(*self.state.fields(y + k * h, t)[:2], self.material,
+                                        self.extensions)
+                   for k, w in zip(range(-3, 4), _D6, strict=True) if w != 0.0) / h
 
     def __call__(self, t, y):
-        m, rho = self.material, self.material.density
+        m = self.material
         q, dq, dqt = self.state.fields(y, t)
-        h = 1e-3 * self.state.height
-        dflux = sum(w * self._flux(y + k * h, t) for k, w in zip(range(-3, 4), _D6, strict=True)
-                    if w != 0.0) / h
-        nu, vy, temp = q[NU], q[VY], q[TEMP]
-        a = unpack_orientation(q[A_ROWS].T)
-        grad = np.zeros((len(y), 3, 3))
-        grad[:, 0, 1], grad[:, 1, 1] = dq[VX], dq[VY]
-        d = 0.5 * (grad + np.swapaxes(grad, -1, -2))
-        sigma = stress(d, a, closures.pressure(nu, temp, m),
-                       closures.shear_viscosity(nu, temp, m),
-                       closures.bulk_viscosity(nu, temp, m), m.alpha)
-        psi = self.orientation.relaxation(nu, m.aspect_ratio)
-        rate = pack_orientation(orientation_rate(a, grad, temp, m.diameter, self.phi, psi)).T
+        rates = balance.rates(q, dq, self.flux_divergence(y, t), m, self.orientation,
+                              self.gravity)
         s = np.zeros((NF, len(y)))
+        s[:DPDY] = balance.conserved_weights(q, m) * (dqt - rates)
         # mass: the exact cell average of d(nu v_y)/dy, so that the source adds no
         # mass to the closed domain (the flux vanishes on the walls)
         half = 0.5 * (y[1] - y[0]) if len(y) > 1 else 0.5 * self.state.height
         flux = [self.state.fields(y + sgn * half, t)[0] for sgn in (1.0, -1.0)]
         s[NU] = dqt[NU] + (flux[0][NU] * flux[0][VY] - flux[1][NU] * flux[1][VY]) / (2 * half)
-        s[VX] = rho * nu * (dqt[VX] + vy * dq[VX]) + dflux[0] - rho * nu * self.gravity[0]
-        s[VY] = rho * nu * (dqt[VY] + vy * dq[VY]) + dflux[1] - rho * nu * self.gravity[1]
-        s[TEMP] = (1.5 * rho * nu * (dqt[TEMP] + vy * dq[TEMP]) - dflux[2]
-                   - stress_working(sigma, d)
-                   + closures.collisional_dissipation(nu, temp, m))
-        s[A_ROWS] = dqt[A_ROWS] + vy * dq[A_ROWS] - rate - dflux[3:]
-        s[DPDY] = 0.0
         return s
 
 

@@ -1,0 +1,115 @@
+"""Pointwise right-hand sides of the balance laws (docs/physics.md section 2), written once.
+
+For states that depend on y only (1D meshes along the gradient direction; the
+0-D homogeneous shear is the case of uniform fields with a uniform dv_x/dy):
+
+    d nu/dt  = -d(nu v_y)/dy
+    d v_i/dt = -v_y dv_i/dy + (-d sigma_iy/dy) / (rho_p nu) + g_i
+    d T/dt   = -v_y dT/dy + [-d q_y/dy - sigma:D - Gamma] / ((3/2) rho_p nu)
+    d A/dt   = -v_y dA/dy + R(A, L, T, nu) [+ d(D_A dA/dy)/dy]             (Eq. 10)
+
+with sigma from Eq. 4 of the letter, q_y = -kappa dT/dy [- mu dnu/dy] and the
+closures of :mod:`granular_fv.physics.closures`.  The fluxes are separated out
+(:func:`y_fluxes`), so that a caller supplies their divergence: the 0-D problem
+has none, the manufactured solution differentiates the analytic flux, and the
+engine's discrete operator is checked against :func:`rates` point by point
+(tests/test_balance.py).
+
+States are arrays ``q`` with the nine fields of :mod:`granular_fv.physics.fields`
+on the first axis and any trailing point axes; ``dq`` holds their y-derivatives.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from granular_fv.physics import closures
+from granular_fv.physics.fields import A_ROWS, NU, TEMP, VX, VY
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import OrientationParameters, orientation_rate
+from granular_fv.physics.stress import stress, stress_working
+from granular_fv.physics.tensors import kinematics, pack_orientation, unpack_orientation
+
+#: Rows of :func:`y_fluxes`: sigma_xy, sigma_yy, -q_y (the conductive flux kappa dT/dy
+#: [+ mu dnu/dy]) and D_A dA/dy for the five A components.
+FLUX_SIGMA_XY, FLUX_SIGMA_YY, FLUX_HEAT = 0, 1, 2
+FLUX_ORIENTATION = slice(3, 8)
+
+
+@dataclass(frozen=True)
+class Extensions:
+    """Optional terms beyond the letter (docs/physics.md section 2), off by default."""
+
+    orientation_diffusivity: float = 0.0  # D_A of Eq. 10 [m^2/s]
+    density_gradient_flux: bool = False  # the heat flux -mu grad nu (Garzo & Dufty 1999)
+
+
+def velocity_gradient(dq) -> np.ndarray:
+    """L (..., 3, 3) of a state depending on y only: L_xy = dv_x/dy, L_yy = dv_y/dy."""
+    dq = np.asarray(dq, dtype=float)
+    grad = np.zeros(dq.shape[1:] + (3, 3))
+    grad[..., 0, 1], grad[..., 1, 1] = dq[VX], dq[VY]
+    return grad
+
+
+def state_stress(q, grad, m: Material) -> np.ndarray:
+    """sigma (..., 3, 3) of Eq. 4 at states q with velocity gradients L [Pa]."""
+    d, _ = kinematics(grad)
+    a = unpack_orientation(np.moveaxis(np.asarray(q, float)[A_ROWS], 0, -1))
+    nu, temp = q[NU], q[TEMP]
+    return stress(d, a, closures.pressure(nu, temp, m), closures.shear_viscosity(nu, temp, m),
+                  closures.bulk_viscosity(nu, temp, m), m.alpha)
+
+
+def y_fluxes(q, dq, m: Material, extensions: Extensions = Extensions()) -> np.ndarray:
+    """The fluxes along y whose divergence enters :func:`rates` (8, ...): see FLUX_*."""
+    sigma = state_stress(q, velocity_gradient(dq), m)
+    heat = closures.conductivity(q[NU], q[TEMP], m) * dq[TEMP]
+    if extensions.density_gradient_flux:
+        heat = heat + closures.density_gradient_heat_coefficient(q[NU], q[TEMP], m) * dq[NU]
+    return np.concatenate([[sigma[..., 0, 1], sigma[..., 1, 1], heat],
+                           extensions.orientation_diffusivity * np.asarray(dq)[A_ROWS]])
+
+
+def fluctuation_energy_source(q, grad, m: Material) -> np.ndarray:
+    """-sigma:D - Gamma [W/m^3]: the local part of the energy balance."""
+    d, _ = kinematics(grad)
+    production = stress_working(state_stress(q, grad, m), d)
+    return production - closures.collisional_dissipation(q[NU], q[TEMP], m)
+
+
+def rates(q, dq, flux_divergence, m: Material, orientation: OrientationParameters,
+          gravity=(0.0, 0.0)) -> np.ndarray:
+    """d q/dt (9, ...) of the balance laws at states q with y-derivatives dq.
+
+    ``flux_divergence`` is d/dy of :func:`y_fluxes` (8, ...), or 0 for
+    uniform fluxes.  Units: those of each field per second.
+    """
+    q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+    dflux = np.broadcast_to(np.asarray(flux_divergence, dtype=float), (8,) + q.shape[1:])
+    nu, vy, temp, rho = q[NU], q[VY], q[TEMP], m.density
+    grad = velocity_gradient(dq)
+    a = unpack_orientation(np.moveaxis(q[A_ROWS], 0, -1))
+    phi = orientation.alignment(m.aspect_ratio)
+    psi = orientation.relaxation(nu, m.aspect_ratio)
+    out = np.empty(q.shape)
+    out[NU] = -(dq[NU] * vy + nu * dq[VY])
+    out[VX] = -vy * dq[VX] - dflux[FLUX_SIGMA_XY] / (rho * nu) + gravity[0]
+    out[VY] = -vy * dq[VY] - dflux[FLUX_SIGMA_YY] / (rho * nu) + gravity[1]
+    out[TEMP] = -vy * dq[TEMP] + (dflux[FLUX_HEAT] + fluctuation_energy_source(q, grad, m)) / (
+        1.5 * rho * nu)
+    rate = orientation_rate(a, grad, temp, m.diameter, phi, psi)
+    out[A_ROWS] = (-vy * dq[A_ROWS] + np.moveaxis(pack_orientation(rate), -1, 0)
+                   + dflux[FLUX_ORIENTATION])
+    return out
+
+
+def conserved_weights(q, m: Material) -> np.ndarray:
+    """Factors (9, ...) that turn :func:`rates` into the engine's rows: 1 for nu and A,
+    rho_p nu for the momentum rows, (3/2) rho_p nu for the energy row."""
+    w = np.ones(np.shape(q))
+    w[VX] = w[VY] = m.density * q[NU]
+    w[TEMP] = 1.5 * m.density * q[NU]
+    return w
