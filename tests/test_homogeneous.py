@@ -4,12 +4,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from granular_fv.physics import closures
+from granular_fv.physics import balance, closures
+from granular_fv.physics.fields import A_ROWS, NU, TEMP
 from granular_fv.physics.material import Material
 from granular_fv.physics.orientation import OrientationParameters, check_orientation
 from granular_fv.physics.tensors import unpack_orientation
-from granular_fv.physics import balance
-from granular_fv.physics.fields import A_ROWS, NU, TEMP
 from granular_fv.problems.homogeneous_shear import ISOTROPIC, HomogeneousShear
 
 MAT = Material(density=2500.0, diameter=1e-3, restitution=0.9, aspect_ratio=0.5)
