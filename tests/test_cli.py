@@ -1,11 +1,14 @@
-"""Command line: homogeneous shear end to end, file layout, input errors, safety."""
+"""Command line: homogeneous shear end to end, file layout, input errors, safety.
+
+Runs go through a subprocess (the real entry point); tests that only validate input
+call the command line in-process (``cli_inprocess``)."""
 
 import json
 
 import h5py
 import numpy as np
 import pytest
-from helpers import CASES, cli
+from helpers import CASES, cli, cli_inprocess
 
 from granular_fv import load_case, open_snapshots
 from granular_fv.problems.homogeneous_shear import HomogeneousShear
@@ -78,7 +81,7 @@ def test_steady_method(tmp_path):
 
 def test_existing_output_not_overwritten(run_file):
     before = run_file.read_bytes()
-    res = cli("run", CASE, "-o", run_file)
+    res = cli_inprocess("run", CASE, "-o", run_file)
     assert res.returncode == 2 and "--overwrite" in res.stderr
     assert run_file.read_bytes() == before
 
@@ -102,32 +105,51 @@ def test_existing_output_not_overwritten(run_file):
     ("material.density=\"heavy\"", "material.density"),
     ("material.density=heavy", "material.density"),
     ("temperature.mode=\"fixed\"", "temperature.mode"),
-    ("grid.ny=2.5", "grid.ny"),
+    ("grid.ny=2.5", "grid.ny"),  # a key of another case kind
+    ("gravity.magnitude=9.81", "gravity.magnitude"),
+    ("walls.velocity=free_slip", "walls.velocity"),
+    ("boundaries.top.type=free_slip", "boundaries.top.type"),
+    ("orientation.diffusivity=1e-4", "orientation.diffusivity"),
+    ("run.dt=1e-3", "run.dt"),
+    ("output.exact_times=true", "output.exact_times"),
 ])
 def test_invalid_input_exit_2(tmp_path, override, key):
     assert_rejected(tmp_path, CASE, override, key)
 
 
-def assert_rejected(tmp_path, case, override, key):
-    """Exit code 2, the file and the key named, no output written."""
+@pytest.mark.parametrize("override, key", [
+    ("gravity.magnitude=9.81", "gravity.magnitude"),
+    ("grid.ny=40", "grid.ny"),
+    ("run.dt=1e-3", "run.dt"),
+])
+def test_key_of_another_kind_names_the_kind(tmp_path, override, key):
+    assert_rejected(tmp_path, CASE, override, key, "does not apply to case kind "
+                                                   "'homogeneous_shear'")
+
+
+def assert_rejected(tmp_path, case, override, key, why=""):
+    """Exit code 2, the file, the key (and ``why``) named, no output written.
+
+    ``override``: one ``--set`` text or a list of them."""
     out = tmp_path / "x.h5"
-    res = cli("run", case, "-o", out, "--set", override)
+    sets = [override] if isinstance(override, str) else override
+    res = cli_inprocess("run", case, "-o", out, *[a for o in sets for a in ("--set", o)])
     assert res.returncode == 2, res.stderr
-    assert key in res.stderr and str(case) in res.stderr
+    assert key in res.stderr and str(case) in res.stderr and why in res.stderr
     assert not out.exists()
 
 
 def test_invalid_values_in_file_name_the_file(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(CASE.read_text().replace("restitution = 0.95", "restitution = 1.5"))
-    res = cli("run", bad, "-o", tmp_path / "o.h5")
+    res = cli_inprocess("run", bad, "-o", tmp_path / "o.h5")
     assert res.returncode == 2
     assert "bad.toml" in res.stderr and "material.restitution" in res.stderr
     assert "1.5" in res.stderr and "(0, 1]" in res.stderr
     bad.write_text(CASE.read_text().replace("[flow]", "[flwo]"))
-    res = cli("run", bad, "-o", tmp_path / "o.h5")
+    res = cli_inprocess("run", bad, "-o", tmp_path / "o.h5")
     assert res.returncode == 2 and "[flwo]" in res.stderr and "[flow]" in res.stderr
-    res = cli("run", tmp_path / "missing.toml")
+    res = cli_inprocess("run", tmp_path / "missing.toml")
     assert res.returncode == 2 and "missing.toml" in res.stderr
 
 
@@ -148,13 +170,24 @@ def test_trace_not_one_rejected(tmp_path):
     assert case.initial_orientation() == pytest.approx([0.4, 0.4, 0.1, 0.0, 0.0])
 
 
-@pytest.mark.parametrize("override, key", [
-    ("grid.ny=1", "grid.ny"),
-    ("orientation.diffusivity=-1e-3", "orientation.diffusivity"),
-    ('walls.orientation="free"', "walls.orientation"),
-    ("walls.wall_orientation=[0.9, 0.9, 0.0, 0.0, 0.0]", "walls.wall_orientation"),
-    ("temperature.density_gradient_flux=3", "temperature.density_gradient_flux"),
-    ('solver.assembly="fast"', "solver.assembly"),
+@pytest.mark.parametrize("override, key, why", [
+    ("grid.ny=1", "grid.ny", "at least two cells"),
+    ("grid.ny=2.5", "grid.ny", "whole number"),
+    ("orientation.diffusivity=-1e-3", "orientation.diffusivity", "[0, inf)"),
+    ('walls.orientation="free"', "walls.orientation", "'zero_flux', 'fixed'"),
+    (["walls.orientation=fixed", "walls.wall_orientation=[0.9, 0.9, 0.0, 0.0, 0.0]"],
+     "walls.wall_orientation", "A_zz"),
+    ("walls.wall_orientation=[0.9, 0.9, 0.0, 0.0, 0.0]", "walls.wall_orientation",
+     'walls.orientation = "fixed"'),
+    ("boundaries.top.type=slippery", "boundaries.top.type", "'free_slip'"),
+    ("boundaries.bottom.wall_temperature=1e-3", "boundaries.bottom.wall_temperature",
+     'boundaries.bottom.temperature = "fixed"'),
+    ("boundaries.side.type=free_slip", "boundaries.side", "[boundaries.bottom]"),
+    ("grid.ny.x=1", "grid.ny.x", "grid.ny is a key, not a table"),
+    ("flow.shear_rate=50", "flow.shear_rate", "does not apply to case kind 'shear_cell'"),
+    ("run.method=steady", "run.method", "does not apply to case kind 'shear_cell'"),
+    ("temperature.density_gradient_flux=3", "temperature.density_gradient_flux", "true or"),
+    ('solver.assembly="fast"', "solver.assembly", "'block'"),
 ])
-def test_invalid_shear_cell_input_exit_2(tmp_path, override, key):
-    assert_rejected(tmp_path, CASES / "shear_cell.toml", override, key)
+def test_invalid_shear_cell_input_exit_2(tmp_path, override, key, why):
+    assert_rejected(tmp_path, CASES / "shear_cell.toml", override, key, why)

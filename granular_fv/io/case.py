@@ -1,13 +1,11 @@
-"""Case files: TOML loaded and validated into typed, frozen sections.
+"""Case files: TOML loaded and validated into a :class:`Case` (sections: io/schema.py).
 
-One path serves the command line, the tests and the parameter studies:
-:func:`load_case` (file + ``--set`` overrides) -> :func:`validate` -> :class:`Case`.
-Unknown sections or keys, wrong types and out-of-range values raise
-:class:`CaseError` naming the file, the key, the value and the allowed range.
-
-Sections, always in this order: case, material, orientation, temperature,
-flow, grid, walls, gravity, run, output, solver.  docs/user_guide.md lists
-every key; ``granular-fv keys`` prints them.
+One path serves the command line, the tests and the studies: :func:`load_case`
+(file + ``--set`` overrides) -> validation -> :class:`Case`.  Keys are named
+``section.key``, ``boundaries.SIDE.key`` (SIDE bottom or top) or ``walls.key``
+(both walls).  Unknown sections or keys, wrong types, out-of-range values and
+user-written keys that do not apply (to the case kind, or to a wall's conditions)
+raise :class:`CaseError` naming the file, the key, the value and why.
 """
 
 from __future__ import annotations
@@ -20,261 +18,21 @@ import math
 import tomllib
 import types
 import typing
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from granular_fv.physics.material import Material
-from granular_fv.physics.orientation import (
-    FIT_RANGE_ASPECT,
-    FIT_RANGE_NU,
-    OrientationParameters,
-    check_orientation,
-)
-from granular_fv.physics.tensors import ISOTROPIC, pack_orientation, unpack_orientation
+from granular_fv.io import schema
+from granular_fv.io.schema import BOUNDARY_SIDES, CASE_KINDS, LAYOUT, SECTIONS, Case
+from granular_fv.physics.orientation import FIT_RANGE_ASPECT, FIT_RANGE_NU
 
 log = logging.getLogger(__name__)
-
-_REQUIRED = dataclasses.MISSING
-CASE_KINDS = ("homogeneous_shear", "shear_cell")
 
 
 class CaseError(ValueError):
     """An invalid case: the message names file, key, value and allowed range."""
 
 
-def key(default: Any = _REQUIRED, *, low=None, high=None, low_open=False, high_open=False,
-        choices=None, unit="", doc=""):
-    """A case key: a dataclass field with its allowed range and documentation."""
-    meta = dict(low=low, high=high, low_open=low_open, high_open=high_open,
-                choices=choices, unit=unit, doc=doc)
-    if isinstance(default, list):
-        return field(default_factory=lambda: list(default), metadata=meta)
-    return field(default=default, metadata=meta)
-
-
-@dataclass(frozen=True)
-class CaseSection:
-    """What the case is."""
-
-    kind: str = key(choices=CASE_KINDS, doc="which problem to solve")
-    title: str = key("", doc="free text")
-
-
-@dataclass(frozen=True)
-class MaterialSection:
-    """Grain properties (granular_fv.physics.material.Material)."""
-
-    density: float = key(low=0.0, low_open=True, unit="kg/m^3", doc="particle density rho_p")
-    diameter: float = key(low=0.0, low_open=True, unit="m", doc="volume-equivalent diameter d_v")
-    restitution: float = key(0.95, low=0.0, high=1.0, low_open=True,
-                             doc="normal restitution e_n")
-    aspect_ratio: float = key(0.0, low=-1.0, high=1.0, low_open=True, high_open=True,
-                              doc="r_g = (l - d)/(l + d)")
-    alpha: float = key(1.0, high=1.0, doc="stress-orientation parameter (Eq. 4, <= 1 by Eq. 7)")
-    nu_c: float = key(0.67, low=0.4, high=1.0, low_open=True, high_open=True,
-                      doc="critical volume fraction of g0")
-
-
-@dataclass(frozen=True)
-class OrientationSection:
-    """Parameters and initial state of Eq. 10."""
-
-    phi: float | str = key("fit", low=-1.0, high=1.0, doc='"fit" (Fig. 2) or a number')
-    psi: float | str = key("fit", low=0.0, doc='"fit" (Fig. 2) or a number >= 0')
-    initial: list | str = key("isotropic",
-                              doc='"isotropic", [Axx, Ayy, Axy, Axz, Ayz] or a 3x3 table '
-                                  '(tr A = 1, A >= 0)')
-    diffusivity: float = key(0.0, low=0.0, unit="m^2/s",
-                             doc="orientational diffusion D_A in Eq. 10 (optional extension; "
-                                 "0: off)")
-
-
-@dataclass(frozen=True)
-class TemperatureSection:
-    """Granular temperature: evolved by the energy balance or prescribed."""
-
-    mode: str = key("balance", choices=("balance", "prescribed"), doc="energy balance or fixed")
-    tstar: float | None = key(None, low=0.0, low_open=True,
-                              doc="T/(d gamma_dot)^2 held in prescribed mode (shear cell: "
-                                  "at the nominal U/H)")
-    initial_tstar: float = key(1.0, low=0.0, low_open=True,
-                               doc="initial T/(d gamma_dot)^2 (balance mode)")
-    density_gradient_flux: bool = key(False, doc="add the heat flux -rho_p d f5 T^(3/2) grad nu "
-                                                 "(Garzo-Dufty; optional, off by default)")
-
-
-@dataclass(frozen=True)
-class FlowSection:
-    """Imposed flow."""
-
-    shear_rate: float = key(100.0, low=0.0, low_open=True, unit="1/s",
-                            doc="gamma_dot (homogeneous shear); shear cell: set from wall_speed")
-    nu: float = key(0.5, low=0.0, low_open=True, doc="volume fraction (shear cell: the mean)")
-    wall_speed: float = key(1.0, low=0.0, low_open=True, unit="m/s",
-                            doc="shear cell: walls move at -U/2 (y = 0) and +U/2 (y = H)")
-    initial_perturbation: float = key(0.0, low=0.0, high=0.5,
-                                      doc="shear cell: relative amplitude of the initial "
-                                          "cosine perturbation of nu and T")
-
-
-@dataclass(frozen=True)
-class GridSection:
-    """Mesh."""
-
-    ny: int = key(200, low=1, doc="cells across the gap (y)")
-    nx: int = key(1, low=1, doc="cells along the flow (x), 1 for 1D")
-    height: float = key(0.02, low=0.0, low_open=True, unit="m", doc="gap H")
-    length: float = key(0.02, low=0.0, low_open=True, unit="m", doc="periodic length (2D)")
-
-
-@dataclass(frozen=True)
-class WallsSection:
-    """Wall conditions (SPEC section 3.5), the same at both walls."""
-
-    velocity: str = key("no_slip", choices=("no_slip", "free_slip", "johnson_jackson"),
-                        doc="tangential velocity condition")
-    specularity: float = key(0.5, low=0.0, high=1.0, doc="Johnson-Jackson phi_w")
-    temperature: str = key("adiabatic", choices=("adiabatic", "fixed", "johnson_jackson"),
-                           doc="energy condition")
-    wall_temperature: float = key(1e-4, low=0.0, low_open=True, unit="m^2/s^2",
-                                  doc="T at the wall when temperature = \"fixed\"")
-    wall_restitution: float = key(0.9, low=0.0, high=1.0, doc="Johnson-Jackson e_w")
-    orientation: str = key("zero_flux", choices=("zero_flux", "fixed"),
-                           doc="A at the walls, with orientation.diffusivity > 0")
-    wall_orientation: list | str = key("isotropic",
-                                       doc='A at the walls when orientation = "fixed": '
-                                           '"isotropic", 5 components or a 3x3 table')
-
-
-@dataclass(frozen=True)
-class GravitySection:
-    """Body force."""
-
-    magnitude: float = key(0.0, low=0.0, unit="m/s^2", doc="|g|")
-    incline_deg: float = key(0.0, low=-90.0, high=90.0, unit="deg",
-                             doc="angle of the base from horizontal")
-
-
-@dataclass(frozen=True)
-class RunSection:
-    """Time integration and stop criteria."""
-
-    method: str = key("transient", choices=("transient", "steady"),
-                      doc="homogeneous shear: time integration or direct steady solve")
-    t_end: float = key(1.0, low=0.0, low_open=True, unit="s", doc="end time")
-    dt: float = key(1e-4, low=0.0, low_open=True, unit="s", doc="first time step")
-    dt_max: float = key(1.0, low=0.0, low_open=True, unit="s", doc="largest time step")
-    steady_tol: float = key(1e-9, low=0.0,
-                            doc="stop when max |d field/dt| * t_scale / scale < this (0: never)")
-    max_wall_time: float = key(3600.0, low=0.0, low_open=True, unit="s", doc="wall-time limit")
-    max_steps: int = key(100000, low=1, doc="step limit")
-
-
-@dataclass(frozen=True)
-class OutputSection:
-    """Snapshots."""
-
-    every: float = key(0.01, low=0.0, low_open=True, unit="s",
-                       doc="simulated time between snapshots")
-    progress: float = key(2.0, low=0.0, unit="s", doc="wall time between progress lines (0: off)")
-    exact_times: bool = key(False, doc="engine cases: shorten steps to land on output times")
-
-
-@dataclass(frozen=True)
-class SolverSection:
-    """Nonlinear sweeps and the linear solver."""
-
-    sweep_tol: float = key(1e-6, low=0.0, low_open=True,
-                           doc="sweeps stop when the scaled update is below this and below "
-                               "1% of the step's change")
-    max_sweeps: int = key(12, low=1, doc="sweeps per step before the step is cut")
-    assembly: str = key("block", choices=("block", "terms"),
-                        doc="matrix assembly: one block-assembled FiPy term (fast) or FiPy's "
-                            "generic terms (the reference; same matrix, slower)")
-
-
-SECTIONS: dict[str, type] = {
-    "case": CaseSection,
-    "material": MaterialSection,
-    "orientation": OrientationSection,
-    "temperature": TemperatureSection,
-    "flow": FlowSection,
-    "grid": GridSection,
-    "walls": WallsSection,
-    "gravity": GravitySection,
-    "run": RunSection,
-    "output": OutputSection,
-    "solver": SolverSection,
-}
-
-
-@dataclass(frozen=True)
-class Case:
-    """A validated case: one frozen section object per TOML section."""
-
-    case: CaseSection
-    material: MaterialSection
-    orientation: OrientationSection
-    temperature: TemperatureSection
-    flow: FlowSection
-    grid: GridSection
-    walls: WallsSection
-    gravity: GravitySection
-    run: RunSection
-    output: OutputSection
-    solver: SolverSection
-    source: str = "<case>"  # where the case came from, for messages
-
-    @property
-    def kind(self) -> str:
-        return self.case.kind
-
-    def to_dict(self) -> dict[str, dict[str, Any]]:
-        """The full validated case (defaults filled in) as plain data."""
-        return {name: dataclasses.asdict(getattr(self, name)) for name in SECTIONS}
-
-    def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=1, sort_keys=False)
-
-    def replace(self, overrides: dict[str, Any]) -> Case:
-        """A new validated case with ``{"section.key": value}`` overrides."""
-        raw = self.to_dict()
-        apply_overrides(raw, overrides, source=self.source)
-        return validate(raw, source=self.source)
-
-    def material_model(self) -> Material:
-        m = self.material
-        return Material(m.density, m.diameter, m.restitution, m.aspect_ratio, m.alpha, m.nu_c)
-
-    def orientation_model(self) -> OrientationParameters:
-        o = self.orientation
-        return OrientationParameters(
-            phi=None if o.phi == "fit" else float(o.phi),
-            psi=None if o.psi == "fit" else float(o.psi),
-        )
-
-    def initial_orientation(self) -> np.ndarray:
-        """Initial A as five components."""
-        return _orientation_components(self.orientation.initial)
-
-    def wall_orientation(self) -> np.ndarray:
-        """A at fixed-orientation walls as five components."""
-        return _orientation_components(self.walls.wall_orientation)
-
-    def shear_rate(self) -> float:
-        """The imposed (homogeneous) or nominal (U/H, shear cell) shear rate [1/s]."""
-        if self.kind == "shear_cell":
-            return self.flow.wall_speed / self.grid.height
-        return self.flow.shear_rate
-
-    def __repr__(self) -> str:
-        return f"Case({self.kind!r} from {self.source})"
-
-
-# --- validation -------------------------------------------------------------
+# --- values -----------------------------------------------------------------
 
 
 def _fmt_range(meta) -> str:
@@ -345,77 +103,184 @@ def _check_value(where: str, name: str, value, f: dataclasses.Field):
     return number
 
 
-def validate(raw: dict[str, Any], source: str = "<case>") -> Case:
-    """Validate plain data (as read from TOML) into a :class:`Case`."""
-    if not isinstance(raw, dict):
-        raise CaseError(f"{source}: a case must be a table of sections")
-    unknown = [s for s in raw if s not in SECTIONS]
-    if unknown:
-        close = difflib.get_close_matches(unknown[0], SECTIONS, n=1)
-        hint = f" (did you mean [{close[0]}]?)" if close else ""
-        raise CaseError(f"{source}: unknown section [{unknown[0]}]{hint}; "
-                        f"allowed: {', '.join(SECTIONS)}")
-    sections = {}
-    for sname, cls in SECTIONS.items():
-        table = raw.get(sname, {})
-        if not isinstance(table, dict):
-            raise CaseError(f"{source}: [{sname}] must be a table, got {table!r}")
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        for k in table:
-            if k not in fields:
-                close = difflib.get_close_matches(k, fields, n=1)
-                hint = f" (did you mean {sname}.{close[0]}?)" if close else ""
-                raise CaseError(f"{source}: unknown key {sname}.{k}{hint}; "
-                                f"allowed in [{sname}]: {', '.join(fields)}")
-        values = {}
-        for name, f in fields.items():
-            full = f"{sname}.{name}"
-            if name in table:
-                values[name] = _check_value(source, full, table[name], f)
-            elif f.default is _REQUIRED and f.default_factory is _REQUIRED:
-                raise CaseError(f"{source}: missing required key {full} "
+# --- names ------------------------------------------------------------------
+
+
+def _fields(cls) -> dict[str, dataclasses.Field]:
+    return {f.name: f for f in dataclasses.fields(cls)}
+
+
+def _check_name(src: str, what: str, kind: str, name: str, allowed, shown) -> None:
+    """``name`` must be one of ``allowed`` (``shown(x)`` spells x in messages)."""
+    if name not in allowed:
+        close = difflib.get_close_matches(name, allowed, n=1)
+        hint = f" (did you mean {shown(close[0])}?)" if close else ""
+        raise CaseError(f"{src}: {what}unknown {kind} {shown(name)}{hint}; allowed: "
+                        f"{', '.join(shown(a) for a in allowed)}")
+
+
+def _check_section(src: str, what: str, section: str) -> None:
+    _check_name(src, what, "section", section, [*SECTIONS, "boundaries"],
+                lambda s: "[boundaries.bottom], [boundaries.top]" if s == "boundaries"
+                else f"[{s}]")
+
+
+def _table(src: str, name: str, value) -> dict:
+    if isinstance(value, dict):
+        return value
+    raise CaseError(f"{src}: [{name}] must be a table, got {value!r}")
+
+
+Key = tuple[str, ...]  # ("flow", "nu") or ("boundaries", "top", "type")
+
+
+class _Input:
+    """Unvalidated case data by key of the validated layout (``[walls]`` spread to both
+    walls), with each key's name as the user gave it and whether the user wrote it."""
+
+    def __init__(self, source: str):
+        self.source = source
+        self.values: dict[Key, Any] = {}
+        self.names: dict[Key, str] = {}
+        self.written: set[Key] = set()
+
+    @classmethod
+    def read(cls, raw, source: str, written: bool = True, overrides=None) -> _Input:
+        """Raw data (a case file, or not ``written`` by the user: a stored case), then
+        ``{name: value}`` overrides (written by the user)."""
+        data = cls(source)
+        if not isinstance(raw, dict):
+            raise CaseError(f"{source}: a case must be a table of sections")
+        if "walls" in raw and "boundaries" in raw:
+            raise CaseError(f"{source}: both [walls] and [boundaries.*] are given; use one: "
+                            f"[walls] sets the same conditions at both walls, "
+                            f"[boundaries.bottom] and [boundaries.top] set each wall")
+        for sname, table in raw.items():
+            _check_section(source, "", sname)
+            for k, v in _table(source, sname, table).items():
+                if sname != "boundaries":
+                    data.set(f"{sname}.{k}", v, written)
+                    continue
+                data.check_side(k, "")
+                for bk, bv in _table(source, f"boundaries.{k}", v).items():
+                    data.set(f"boundaries.{k}.{bk}", bv, written)
+        for name, value in (overrides or {}).items():
+            data.set(name, value, what=f"override {name!r}: ")
+        return data
+
+    def check_side(self, side: str, what: str) -> None:
+        _check_name(self.source, what, "section", side, BOUNDARY_SIDES,
+                    lambda s: f"[boundaries.{s}]")
+
+    def set(self, name: str, value, written: bool = True, what: str = "") -> None:
+        """Set ``section.key``, ``boundaries.SIDE.key`` or ``walls.key`` (both walls)."""
+        src, parts = self.source, str(name).split(".")
+        depth = 3 if parts[0] == "boundaries" else 2
+        form = "boundaries.SIDE.key (SIDE bottom or top)" if depth == 3 else "section.key"
+        if len(parts) < depth:
+            raise CaseError(f"{src}: {what or repr(name) + ': '}expected {form}")
+        _check_section(src, what, parts[0])
+        if depth == 3:
+            self.check_side(parts[1], what)
+        if len(parts) > depth:
+            raise CaseError(f"{src}: {what or repr(name) + ': '}{'.'.join(parts[:depth])} is "
+                            f"a key, not a table; expected {form}")
+        label, k = ".".join(parts[:-1]), parts[-1]
+        cls = schema.BoundarySection if depth == 3 else SECTIONS[parts[0]]
+        if k not in _fields(cls):
+            close = difflib.get_close_matches(k, _fields(cls), n=1)
+            hint = f" (did you mean {label}.{close[0]}?)" if close else ""
+            raise CaseError(f"{src}: {what}unknown key {name}{hint}; allowed in [{label}]: "
+                            f"{', '.join(_fields(cls))}")
+        paths = ([("boundaries", side, schema.WALLS_ALIASES.get(k, k)) for side in BOUNDARY_SIDES]
+                 if parts[0] == "walls" else [tuple(parts)])
+        for path in paths:
+            self.values[path], self.names[path] = value, name
+            (self.written.add if written else self.written.discard)(path)
+
+    def name(self, path: Key, like: str) -> str:
+        """``path`` in a message: the user's name for it, or a name shaped like ``like``."""
+        if path in self.names:
+            return self.names[path]
+        prefix, k = like.rsplit(".", 1)[0], path[-1]
+        if prefix == "walls":
+            k = next((w for w, b in schema.WALLS_ALIASES.items() if b == k), k)
+        return f"{prefix}.{k}"
+
+    def to_raw(self) -> dict:
+        raw: dict = {}
+        for path, value in self.values.items():
+            table = raw
+            for part in path[:-1]:
+                table = table.setdefault(part, {})
+            table[path[-1]] = value
+        return raw
+
+
+# --- validation -------------------------------------------------------------
+
+
+def _build(data: _Input) -> Case:
+    """Validate: values, applicability (to the kind, to each wall's conditions), cross-checks.
+
+    A key that does not apply is an error if the user wrote it, else dropped (stored data).
+    """
+    src, kind_field = data.source, _fields(schema.CaseSection)["kind"]
+    if ("case", "kind") not in data.values:
+        raise CaseError(f"{src}: missing required key case.kind (which problem to solve, "
+                        f"{_fmt_range(kind_field.metadata)})")
+    kind = _check_value(src, data.names["case", "kind"], data.values["case", "kind"], kind_field)
+    tables: dict[str, dict] = {s: {} for s in LAYOUT if s != "boundaries"}
+    sides: dict[str, dict] = {side: {} for side in BOUNDARY_SIDES}
+    for path, value in data.values.items():
+        name, section, k = data.names[path], path[0], path[-1]
+        if k not in schema.applicable_keys(kind, section):
+            if path in data.written:
+                kinds = ", ".join(repr(x) for x in schema.kinds_of(section, k))
+                raise CaseError(f"{src}: key {name} does not apply to case kind {kind!r}; it "
+                                f"applies to {kinds}")
+            continue
+        target = sides[path[1]] if section == "boundaries" else tables[section]
+        target[k] = _check_value(src, name, value, _fields(LAYOUT[section])[k])
+    for section, table in tables.items():
+        for f in dataclasses.fields(LAYOUT[section]):
+            if not (schema.default_of(f) is not schema.REQUIRED or f.name in table
+                    or f.name not in schema.applicable_keys(kind, section)):
+                raise CaseError(f"{src}: missing required key {section}.{f.name} "
                                 f"({f.metadata['doc']}, {_fmt_range(f.metadata)})")
-        sections[sname] = cls(**values)
-    case = Case(**sections, source=source)
-    _cross_checks(case)
+    walls = {side: _boundary(data, side, sides[side]) for side in BOUNDARY_SIDES}
+    case = Case(**{s: LAYOUT[s](**table) for s, table in tables.items()},
+                boundaries=schema.Boundaries(**walls), source=src)
+    _cross_checks(case, data)
     return case
 
 
-def _orientation_problem(init: list) -> str | None:
-    """Why a list is not a valid initial A (five components or 3x3), or None."""
-    try:
-        arr = np.array(init, dtype=float)
-    except (TypeError, ValueError):
-        return "not a list of numbers"
-    if arr.shape == (5,):
-        arr = unpack_orientation(arr)
-    elif arr.shape != (3, 3):
-        return f"has shape {arr.shape}, expected 5 components or 3x3"
-    return check_orientation(arr, tol=1e-12)
-
-
-def _orientation_components(value) -> np.ndarray:
-    """Five components of an orientation key ("isotropic", 5 components or 3x3)."""
-    if value == "isotropic":
-        return ISOTROPIC.copy()
-    arr = np.array(value, dtype=float)
-    return pack_orientation(arr) if arr.shape == (3, 3) else arr
+def _boundary(data: _Input, side: str, values: dict) -> schema.BoundarySection:
+    """One wall; a key that does not apply with its type, temperature or orientation is an
+    error if the user wrote it, else dropped."""
+    wall = schema.BoundarySection(**values)
+    for k in [k for k in values if not wall.applies(k)]:
+        path = ("boundaries", side, k)
+        if path not in data.written:
+            del values[k]
+            continue
+        name, cond = data.names[path], schema.BOUNDARY_FIELDS[k].metadata["only_with"]
+        need = " or ".join(f"{data.name(('boundaries', side, c), name)} = {json.dumps(v)}"
+                           for c, allowed in cond.items() for v in allowed)
+        now = ", ".join(f"{data.name(('boundaries', side, c), name)} = "
+                        f"{json.dumps(getattr(wall, c))}" for c in cond)
+        raise CaseError(f"{data.source}: key {name} applies only with {need}; here {now}, so "
+                        f"{name} = {values[k]!r} would have no effect")
+    return schema.BoundarySection(**values)
 
 
 def _check_orientation_key(src: str, name: str, value) -> None:
-    if isinstance(value, list):
-        why = _orientation_problem(value)
-        if why:
-            raise CaseError(f"{src}: key {name} = {value!r}: {why}; must be "
-                            f"\"isotropic\", [Axx, Ayy, Axy, Axz, Ayz] (A_zz = 1 - A_xx - A_yy) "
-                            f"or a symmetric 3x3 table, with tr A = 1 and A positive "
-                            f"semi-definite")
-    elif value != "isotropic":
-        raise CaseError(f"{src}: key {name} = {value!r}: must be \"isotropic\", "
-                        f"[Axx, Ayy, Axy, Axz, Ayz] or a 3x3 table")
+    why = schema.orientation_problem(value)
+    if why:
+        raise CaseError(f"{src}: key {name} = {value!r}: {why}")
 
 
-def _cross_checks(c: Case) -> None:
+def _cross_checks(c: Case, data: _Input) -> None:
     src = c.source
     if c.flow.nu >= c.material.nu_c:
         raise CaseError(f"{src}: key flow.nu = {c.flow.nu!r}: must be in (0, material.nu_c = "
@@ -427,9 +292,11 @@ def _cross_checks(c: Case) -> None:
             and c.kind == "homogeneous_shear" and c.run.method == "steady":
         raise CaseError(f"{src}: key material.restitution = 1.0: a steady sheared state needs "
                         f"dissipation, must be in (0, 1) with run.method = \"steady\"")
-    for name, value in (("orientation.initial", c.orientation.initial),
-                        ("walls.wall_orientation", c.walls.wall_orientation)):
-        _check_orientation_key(src, name, value)
+    _check_orientation_key(src, "orientation.initial", c.orientation.initial)
+    for side in BOUNDARY_SIDES:
+        name = f"boundaries.{side}.wall_orientation"
+        _check_orientation_key(src, data.name(("boundaries", side, "wall_orientation"), name),
+                               c.boundary(side).wall_orientation)
     if c.kind == "shear_cell" and c.grid.ny < 2:
         raise CaseError(f"{src}: key grid.ny = {c.grid.ny}: a shear cell needs at least two "
                         f"cells between its walls, must be in [2, inf)")
@@ -451,29 +318,35 @@ def _cross_checks(c: Case) -> None:
 # --- loading ----------------------------------------------------------------
 
 
+def validate(raw: dict[str, Any], source: str = "<case>") -> Case:
+    """Validate plain data (as read from TOML: every key written by the user) into a Case."""
+    return _build(_Input.read(raw, source))
+
+
+def replace_case(case: Case, overrides: dict[str, Any]) -> Case:
+    """:meth:`Case.replace`: only the overrides count as written by the user."""
+    return _build(_Input.read(case.to_dict(), case.source, False, overrides))
+
+
 def parse_override(text: str) -> tuple[str, Any]:
-    """``"section.key=value"`` -> (``"section.key"``, value); value read as TOML."""
+    """``"section.key=value"`` (also ``boundaries.SIDE.key=value``) -> (name, value); the
+    value is read as TOML, or taken as a string if it is not valid TOML."""
     if "=" not in text:
         raise CaseError(f"--set {text!r}: expected section.key=value")
     name, value = text.split("=", 1)
-    name = name.strip()
     try:
         parsed = tomllib.loads(f"v = {value.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         parsed = value.strip()
-    return name, parsed
+    return name.strip(), parsed
 
 
 def apply_overrides(raw: dict, overrides: dict[str, Any], source: str) -> None:
-    """Put ``{"section.key": value}`` into raw case data (validated afterwards)."""
-    for name, value in overrides.items():
-        if name.count(".") != 1:
-            raise CaseError(f"{source}: override {name!r}: expected section.key")
-        section, k = name.split(".")
-        if section not in SECTIONS:
-            raise CaseError(f"{source}: override {name!r}: unknown section [{section}]; "
-                            f"allowed: {', '.join(SECTIONS)}")
-        raw.setdefault(section, {})[k] = value
+    """Put ``{"section.key": value}`` overrides (also ``boundaries.SIDE.key``, and
+    ``walls.key`` for both walls) into raw case data, rewritten in the validated layout."""
+    data = _Input.read(raw, source, overrides=overrides)
+    raw.clear()
+    raw.update(data.to_raw())
 
 
 def read_toml(path: Path, what: str = "case") -> dict:
@@ -488,28 +361,37 @@ def read_toml(path: Path, what: str = "case") -> dict:
 
 def load_case(path: str | Path, overrides: dict[str, Any] | list[str] | None = None) -> Case:
     """Read, override and validate a TOML case file."""
-    path = Path(path)
-    raw = read_toml(path)
     if isinstance(overrides, list):
         overrides = dict(parse_override(o) for o in overrides)
-    apply_overrides(raw, overrides or {}, source=str(path))
-    return validate(raw, source=str(path))
+    return _build(_Input.read(read_toml(Path(path)), str(path), overrides=overrides))
 
 
 def case_from_json(text: str, source: str) -> Case:
-    """The case stored in a snapshot file."""
-    return validate(json.loads(text), source=source)
+    """The case stored in a snapshot file, also in the layout with one ``walls`` section of
+    older files; stored keys that do not apply are dropped, not rejected."""
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise CaseError(f"{source}: the stored case is not valid JSON: {err}") from None
+    return _build(_Input.read(raw, source, written=False))
 
 
 def describe_keys() -> str:
-    """Every key with its default, range and meaning (for docs and ``granular-fv keys``)."""
-    lines = []
-    for sname, cls in SECTIONS.items():
-        lines.append(f"[{sname}]")
+    """Every key with its default, range, case kinds and meaning (``granular-fv keys``)."""
+    lines = [f"  {'key':22s} {'default':14s} {'allowed':24s} {'case kinds':18s} meaning "
+             f"(case kinds all: {', '.join(CASE_KINDS)})"]
+    for sname, cls in LAYOUT.items():
+        lines.append("[boundaries.bottom] (y = 0) and [boundaries.top] (y = H); [walls]: both, "
+                     "with velocity for type" if sname == "boundaries" else f"[{sname}]")
         for f in dataclasses.fields(cls):
             m = f.metadata
-            default = "required" if f.default is _REQUIRED and f.default_factory is _REQUIRED \
-                else repr(f.default if f.default is not _REQUIRED else f.default_factory())
+            default = schema.default_of(f)
+            default = "required" if default is schema.REQUIRED else repr(default)
             unit = f" [{m['unit']}]" if m["unit"] else ""
-            lines.append(f"  {f.name:22s} {default:14s} {_fmt_range(m):24s} {m['doc']}{unit}")
+            when = " or ".join(f"{c} = {json.dumps(v)}" for c, allowed in m["only_with"].items()
+                               for v in allowed)
+            kinds = schema.kinds_of(sname, f.name)
+            kinds = "all" if kinds == CASE_KINDS else ", ".join(kinds)
+            lines.append(f"  {f.name:22s} {default:14s} {_fmt_range(m):24s} {kinds:18s} "
+                         f"{m['doc']}{unit}" + (f" (only with {when})" if when else ""))
     return "\n".join(lines)

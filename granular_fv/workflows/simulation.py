@@ -202,12 +202,17 @@ class Simulation:
 
 
 def walls_from_case(case: Case) -> tuple[WallCondition, WallCondition]:
-    w = case.walls
+    """The engine's walls: ``case.boundary("bottom")`` at y = 0 moving at -U/2 and
+    ``case.boundary("top")`` at y = H moving at +U/2 (U = flow.wall_speed)."""
     u = case.flow.wall_speed
-    a_wall = tuple(float(v) for v in case.wall_orientation())
-    return tuple(WallCondition(w.velocity, sign * 0.5 * u, w.specularity, w.temperature,
-                               w.wall_temperature, w.wall_restitution, w.orientation, a_wall)
-                 for sign in (-1.0, 1.0))
+    walls = []
+    for side, sign in (("bottom", -1.0), ("top", 1.0)):
+        b = case.boundary(side)
+        a_wall = tuple(float(v) for v in case.boundary_orientation(side))
+        walls.append(WallCondition(b.type, sign * 0.5 * u, b.specularity, b.temperature,
+                                   b.wall_temperature, b.wall_restitution, b.orientation,
+                                   a_wall))
+    return tuple(walls)
 
 
 def engine_from_case(case: Case) -> Engine:

@@ -1,0 +1,391 @@
+"""The case schema: the sections of a case as frozen dataclasses, and :class:`Case`.
+
+Every key is a field made by :func:`key` (default, range, unit, meaning), validated
+by :mod:`granular_fv.io.case`.  :data:`LAYOUT`: the sections of a validated case;
+:data:`SECTIONS`: those named ``section.key`` ([walls] for both walls);
+:data:`KIND_KEYS`: which sections and keys apply to each case kind.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import OrientationParameters, check_orientation
+from granular_fv.physics.tensors import ISOTROPIC, pack_orientation, unpack_orientation
+
+REQUIRED = dataclasses.MISSING
+
+
+def key(default: Any = REQUIRED, *, low=None, high=None, low_open=False, high_open=False,
+        choices=None, unit="", doc="", only_with=None):
+    """A case key: a dataclass field with its allowed range and documentation.  ``only_with
+    = {other_key: values}``: the key applies only if another key of its table has one."""
+    meta = dict(low=low, high=high, low_open=low_open, high_open=high_open,
+                choices=choices, unit=unit, doc=doc, only_with=only_with or {})
+    if isinstance(default, list):
+        return field(default_factory=lambda: list(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def default_of(f: dataclasses.Field):
+    """The default of a key, or REQUIRED."""
+    return f.default_factory() if f.default_factory is not REQUIRED else f.default
+
+
+# --- which keys apply to which case kind ----------------------------------------
+
+
+def only(*names: str):  # the keys of a section that apply to a kind: these
+    return lambda cls: tuple(f.name for f in dataclasses.fields(cls) if f.name in names)
+
+
+def all_but(*names: str):  # all keys but these
+    return lambda cls: tuple(f.name for f in dataclasses.fields(cls) if f.name not in names)
+
+
+ALL = all_but()
+
+
+#: Per case kind, the sections that apply to it and which of their keys; a section
+#: that is not listed does not apply.  A new kind is one more entry.
+KIND_KEYS: dict[str, dict] = {
+    "homogeneous_shear": {
+        "case": ALL, "material": ALL,
+        "orientation": all_but("diffusivity"),
+        "temperature": all_but("density_gradient_flux"),
+        "flow": only("shear_rate", "nu"),
+        "run": only("method", "t_end", "steady_tol", "max_wall_time", "max_steps"),
+        "output": only("every", "progress"),
+    },
+    "shear_cell": {
+        "case": ALL, "material": ALL, "orientation": ALL, "temperature": ALL,
+        "flow": all_but("shear_rate"), "grid": ALL, "boundaries": ALL, "gravity": ALL,
+        "run": all_but("method"), "output": ALL, "solver": ALL,
+    },
+}
+CASE_KINDS = tuple(KIND_KEYS)
+
+
+def applicable_keys(kind: str, section: str) -> tuple[str, ...]:
+    """Names of the keys of ``section`` (a :data:`LAYOUT` name) that apply to ``kind``."""
+    keys = KIND_KEYS[kind].get(section)
+    return () if keys is None else keys(LAYOUT[section])
+
+
+def kinds_of(section: str, name: str) -> tuple[str, ...]:
+    """The case kinds a key applies to."""
+    return tuple(k for k in CASE_KINDS if name in applicable_keys(k, section))
+
+
+# --- sections ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CaseSection:
+    """What the case is."""
+
+    kind: str = key(choices=CASE_KINDS, doc="which problem to solve")
+    title: str = key("", doc="free text")
+
+
+@dataclass(frozen=True)
+class MaterialSection:
+    """Grain properties (granular_fv.physics.material.Material)."""
+
+    density: float = key(low=0.0, low_open=True, unit="kg/m^3", doc="particle density rho_p")
+    diameter: float = key(low=0.0, low_open=True, unit="m", doc="volume-equivalent diameter d_v")
+    restitution: float = key(0.95, low=0.0, high=1.0, low_open=True,
+                             doc="normal restitution e_n")
+    aspect_ratio: float = key(0.0, low=-1.0, high=1.0, low_open=True, high_open=True,
+                              doc="r_g = (l - d)/(l + d)")
+    alpha: float = key(1.0, high=1.0, doc="stress-orientation parameter (Eq. 4, <= 1 by Eq. 7)")
+    nu_c: float = key(0.67, low=0.4, high=1.0, low_open=True, high_open=True,
+                      doc="critical volume fraction of g0")
+
+
+@dataclass(frozen=True)
+class OrientationSection:
+    """Parameters and initial state of Eq. 10."""
+
+    phi: float | str = key("fit", low=-1.0, high=1.0, doc='"fit" (Fig. 2) or a number')
+    psi: float | str = key("fit", low=0.0, doc='"fit" (Fig. 2) or a number >= 0')
+    initial: list | str = key("isotropic",
+                              doc='"isotropic", [Axx, Ayy, Axy, Axz, Ayz] or a 3x3 table '
+                                  '(tr A = 1, A >= 0)')
+    diffusivity: float = key(0.0, low=0.0, unit="m^2/s",
+                             doc="orientational diffusion D_A in Eq. 10 (optional extension; "
+                                 "0: off)")
+
+
+@dataclass(frozen=True)
+class TemperatureSection:
+    """Granular temperature: evolved by the energy balance or prescribed."""
+
+    mode: str = key("balance", choices=("balance", "prescribed"), doc="energy balance or fixed")
+    tstar: float | None = key(None, low=0.0, low_open=True,
+                              doc="T/(d gamma_dot)^2 held in prescribed mode (shear cell: "
+                                  "at the nominal U/H)")
+    initial_tstar: float = key(1.0, low=0.0, low_open=True,
+                               doc="initial T/(d gamma_dot)^2 (balance mode)")
+    density_gradient_flux: bool = key(False, doc="add the heat flux -rho_p d f5 T^(3/2) grad nu "
+                                                 "(Garzo-Dufty; optional, off by default)")
+
+
+@dataclass(frozen=True)
+class FlowSection:
+    """Imposed flow."""
+
+    shear_rate: float = key(100.0, low=0.0, low_open=True, unit="1/s",
+                            doc="imposed shear rate gamma_dot")
+    nu: float = key(0.5, low=0.0, low_open=True, doc="volume fraction (shear cell: the mean)")
+    wall_speed: float = key(1.0, low=0.0, low_open=True, unit="m/s",
+                            doc="U: the walls move at -U/2 (y = 0) and +U/2 (y = H)")
+    initial_perturbation: float = key(0.0, low=0.0, high=0.5,
+                                      doc="relative amplitude of the initial cosine "
+                                          "perturbation of nu and T")
+
+
+@dataclass(frozen=True)
+class GridSection:
+    """Mesh."""
+
+    ny: int = key(200, low=1, doc="cells across the gap (y)")
+    nx: int = key(1, low=1, doc="cells along the flow (x), 1 for 1D")
+    height: float = key(0.02, low=0.0, low_open=True, unit="m", doc="gap H")
+    length: float = key(0.02, low=0.0, low_open=True, unit="m", doc="periodic length (2D)")
+
+
+@dataclass(frozen=True)
+class BoundarySection:
+    """Conditions at one wall: ``[boundaries.bottom]`` (y = 0) or ``[boundaries.top]`` (y = H).
+
+    The wall velocity is not a key: it is -U/2 at the bottom and +U/2 at the
+    top, U = flow.wall_speed.  Physics of the conditions: docs/physics.md.
+    """
+
+    type: str = key("no_slip", choices=("no_slip", "free_slip", "johnson_jackson"),
+                    doc="tangential velocity condition")
+    specularity: float = key(0.5, low=0.0, high=1.0, doc="Johnson-Jackson phi_w",
+                             only_with={"type": ("johnson_jackson",),
+                                        "temperature": ("johnson_jackson",)})
+    temperature: str = key("adiabatic", choices=("adiabatic", "fixed", "johnson_jackson"),
+                           doc="energy condition")
+    wall_temperature: float = key(1e-4, low=0.0, low_open=True, unit="m^2/s^2",
+                                  doc="T at the wall", only_with={"temperature": ("fixed",)})
+    wall_restitution: float = key(0.9, low=0.0, high=1.0, doc="Johnson-Jackson e_w",
+                                  only_with={"temperature": ("johnson_jackson",)})
+    orientation: str = key("zero_flux", choices=("zero_flux", "fixed"),
+                           doc="A at the wall, with orientation.diffusivity > 0")
+    wall_orientation: list | str = key("isotropic",
+                                       doc='A at the wall: "isotropic", 5 components or a '
+                                           '3x3 table', only_with={"orientation": ("fixed",)})
+
+    def applies(self, name: str) -> bool:
+        """Whether key ``name`` applies with this table's type, temperature and orientation."""
+        cond = BOUNDARY_FIELDS[name].metadata["only_with"]
+        return not cond or any(getattr(self, k) in values for k, values in cond.items())
+
+    def orientation_components(self) -> np.ndarray:
+        """A at a fixed-orientation wall as five components (Axx, Ayy, Axy, Axz, Ayz)."""
+        return orientation_components(self.wall_orientation)
+
+
+BOUNDARY_FIELDS = {f.name: f for f in dataclasses.fields(BoundarySection)}
+BOUNDARY_SIDES = ("bottom", "top")
+#: ``[walls]`` spells ``type`` as ``velocity``.
+WALLS_ALIASES = {"velocity": "type"}
+
+#: ``[walls]``: the shorthand for the same :class:`BoundarySection` at both sides.
+WallsSection = dataclasses.make_dataclass(
+    "WallsSection",
+    [(next((w for w, b in WALLS_ALIASES.items() if b == f.name), f.name), f.type,
+      field(default=f.default, metadata=f.metadata)) for f in dataclasses.fields(BoundarySection)],
+    frozen=True)
+WallsSection.__module__ = __name__
+WallsSection.__doc__ = "The same wall conditions at both walls (velocity: the boundaries' type)."
+
+
+@dataclass(frozen=True)
+class Boundaries:
+    """The conditions at the two walls."""
+
+    bottom: BoundarySection = field(default_factory=BoundarySection)
+    top: BoundarySection = field(default_factory=BoundarySection)
+
+
+@dataclass(frozen=True)
+class GravitySection:
+    """Body force."""
+
+    magnitude: float = key(0.0, low=0.0, unit="m/s^2", doc="|g|")
+    incline_deg: float = key(0.0, low=-90.0, high=90.0, unit="deg",
+                             doc="angle of the base from horizontal")
+
+
+@dataclass(frozen=True)
+class RunSection:
+    """Time integration and stop criteria."""
+
+    method: str = key("transient", choices=("transient", "steady"),
+                      doc="time integration or direct steady solve")
+    t_end: float = key(1.0, low=0.0, low_open=True, unit="s", doc="end time")
+    dt: float = key(1e-4, low=0.0, low_open=True, unit="s", doc="first time step")
+    dt_max: float = key(1.0, low=0.0, low_open=True, unit="s", doc="largest time step")
+    steady_tol: float = key(1e-9, low=0.0,
+                            doc="stop when max |d field/dt| * t_scale / scale < this (0: never)")
+    max_wall_time: float = key(3600.0, low=0.0, low_open=True, unit="s", doc="wall-time limit")
+    max_steps: int = key(100000, low=1, doc="step limit")
+
+
+@dataclass(frozen=True)
+class OutputSection:
+    """Snapshots."""
+
+    every: float = key(0.01, low=0.0, low_open=True, unit="s",
+                       doc="simulated time between snapshots")
+    progress: float = key(2.0, low=0.0, unit="s", doc="wall time between progress lines (0: off)")
+    exact_times: bool = key(False, doc="shorten steps to land on output times")
+
+
+@dataclass(frozen=True)
+class SolverSection:
+    """Nonlinear sweeps and the linear solver."""
+
+    sweep_tol: float = key(1e-6, low=0.0, low_open=True,
+                           doc="sweeps stop when the scaled update is below this and below "
+                               "1% of the step's change")
+    max_sweeps: int = key(12, low=1, doc="sweeps per step before the step is cut")
+    assembly: str = key("block", choices=("block", "terms"),
+                        doc="matrix assembly: one block-assembled FiPy term (fast) or FiPy's "
+                            "generic terms (the reference; same matrix, slower)")
+
+
+#: The sections of a validated case, in order; "boundaries" holds one
+#: :class:`BoundarySection` per side.
+LAYOUT: dict[str, type] = dict(
+    case=CaseSection, material=MaterialSection, orientation=OrientationSection,
+    temperature=TemperatureSection, flow=FlowSection, grid=GridSection,
+    boundaries=BoundarySection, gravity=GravitySection, run=RunSection, output=OutputSection,
+    solver=SolverSection)
+
+#: The sections whose keys are named ``section.key`` (in case files, ``--set`` and
+#: studies): the layout with the ``[walls]`` shorthand in place of the per-side
+#: ``[boundaries.bottom]`` / ``[boundaries.top]`` (named ``boundaries.SIDE.key``).
+SECTIONS: dict[str, type] = {("walls" if s == "boundaries" else s):
+                             (WallsSection if s == "boundaries" else c)
+                             for s, c in LAYOUT.items()}
+
+
+def orientation_problem(value) -> str | None:
+    """Why an orientation key is not "isotropic", [Axx, Ayy, Axy, Axz, Ayz] or a 3x3 A (tr A
+    = 1, positive semi-definite), or None."""
+    if not isinstance(value, list):
+        return None if value == "isotropic" else ('must be "isotropic", [Axx, Ayy, Axy, Axz, '
+                                                  'Ayz] or a 3x3 table')
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        why = "not a list of numbers"
+    else:
+        why = (check_orientation(unpack_orientation(arr) if arr.shape == (5,) else arr,
+                                 tol=1e-12) if arr.shape in ((5,), (3, 3)) else
+               f"has shape {arr.shape}, expected 5 components or 3x3")
+    return why and (f'{why}; must be "isotropic", [Axx, Ayy, Axy, Axz, Ayz] (A_zz = 1 - A_xx '
+                    f'- A_yy) or a symmetric 3x3 table, with tr A = 1 and A positive '
+                    f'semi-definite')
+
+
+def orientation_components(value) -> np.ndarray:
+    """Five components of an orientation key ("isotropic", 5 components or 3x3)."""
+    if value == "isotropic":
+        return ISOTROPIC.copy()
+    arr = np.array(value, dtype=float)
+    return pack_orientation(arr) if arr.shape == (3, 3) else arr
+
+
+@dataclass(frozen=True)
+class Case:
+    """A validated case: one frozen section object per section of the layout."""
+
+    case: CaseSection
+    material: MaterialSection
+    orientation: OrientationSection
+    temperature: TemperatureSection
+    flow: FlowSection
+    grid: GridSection
+    boundaries: Boundaries
+    gravity: GravitySection
+    run: RunSection
+    output: OutputSection
+    solver: SolverSection
+    source: str = "<case>"  # where the case came from, for messages
+
+    @property
+    def kind(self) -> str:
+        return self.case.kind
+
+    def boundary(self, side: str) -> BoundarySection:
+        """The conditions at the ``"bottom"`` (y = 0) or ``"top"`` (y = H) wall."""
+        if side not in BOUNDARY_SIDES:
+            raise ValueError(f"side must be one of {', '.join(BOUNDARY_SIDES)}, not {side!r}")
+        return getattr(self.boundaries, side)
+
+    def boundary_orientation(self, side: str) -> np.ndarray:
+        """A at a fixed-orientation wall (``side`` "bottom" or "top") as five components."""
+        return self.boundary(side).orientation_components()
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """The validated case as plain data, defaults filled in: the sections and keys that
+        apply to its kind and, at each wall, to the wall's conditions."""
+        out = {}
+        for sname in LAYOUT:
+            names = applicable_keys(self.kind, sname)
+            if not names:
+                continue
+            if sname == "boundaries":
+                walls = {side: self.boundary(side) for side in BOUNDARY_SIDES}
+                out[sname] = {side: {k: v for k, v in dataclasses.asdict(w).items()
+                                     if k in names and w.applies(k)} for side, w in walls.items()}
+            else:
+                data = dataclasses.asdict(getattr(self, sname))
+                out[sname] = {k: data[k] for k in names}
+        return out
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=1, sort_keys=False)
+
+    def replace(self, overrides: dict[str, Any]) -> Case:
+        """A new validated case with ``{"section.key": value}`` overrides."""
+        from granular_fv.io.case import replace_case  # validation lives there
+
+        return replace_case(self, overrides)
+
+    def material_model(self) -> Material:
+        m = self.material
+        return Material(m.density, m.diameter, m.restitution, m.aspect_ratio, m.alpha, m.nu_c)
+
+    def orientation_model(self) -> OrientationParameters:
+        o = self.orientation
+        return OrientationParameters(
+            phi=None if o.phi == "fit" else float(o.phi),
+            psi=None if o.psi == "fit" else float(o.psi),
+        )
+
+    def initial_orientation(self) -> np.ndarray:
+        """Initial A as five components."""
+        return orientation_components(self.orientation.initial)
+
+    def shear_rate(self) -> float:
+        """The imposed (homogeneous) or nominal (U/H, shear cell) shear rate [1/s]."""
+        if self.kind == "shear_cell":
+            return self.flow.wall_speed / self.grid.height
+        return self.flow.shear_rate
+
+    def __repr__(self) -> str:
+        return f"Case({self.kind!r} from {self.source})"
