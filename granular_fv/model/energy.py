@@ -22,7 +22,6 @@ import numpy as np
 
 from granular_fv.model.momentum import add_wall_sources
 from granular_fv.model.reconstruction import GRADIENT_AXIS
-from granular_fv.model.viscous import H_NU
 from granular_fv.numerics.fields import A_ROWS, NU, TEMP, VELOCITY_AXIS, VELOCITY_ROWS, VY
 from granular_fv.physics import closures
 from granular_fv.physics.stress import stress, stress_working
@@ -53,17 +52,16 @@ def add_energy(engine, system, it) -> None:
     system.diffusion[TEMP, TEMP] += kappa_f
     # Newton in T and nu of the conductive flux -kappa dT/dy
     dtemp_f = g.face_difference(temp)
-    kappa_pm = closures.conductivity(nu_f + np.array([H_NU, -H_NU])[:, None], temp_f, m)
-    dkappa = {NU: (kappa_pm[0] - kappa_pm[1]) / (2.0 * H_NU),
+    face_slopes = closures.volume_fraction_slopes(nu_f, temp_f, m)
+    dkappa = {NU: face_slopes["conductivity"],
               TEMP: kappa_f / (2.0 * temp_f)}  # kappa scales with T^(1/2)
     for col in (NU, TEMP):
         system.flux_coupling(TEMP, col, -dkappa[col] * dtemp_f, q0)
     if engine.density_gradient_flux:  # q_y = -kappa dT/dy - mu dnu/dy, mu = rho d f5 T^1.5
-        mu_pm = closures.density_gradient_heat_coefficient(
-            nu_f + np.array([0.0, H_NU, -H_NU])[:, None], temp_f, m)
-        system.diffusion[TEMP, NU] += mu_pm[0]
+        mu = closures.density_gradient_heat_coefficient(nu_f, temp_f, m)
+        system.diffusion[TEMP, NU] += mu
         dnu_f = g.face_difference(nu)
-        dmu = {NU: (mu_pm[1] - mu_pm[2]) / (2.0 * H_NU), TEMP: 1.5 * mu_pm[0] / temp_f}
+        dmu = {NU: face_slopes["density_gradient"], TEMP: 1.5 * mu / temp_f}
         for col in (NU, TEMP):
             system.flux_coupling(TEMP, col, -dmu[col] * dnu_f, q0)
     working_slopes = _add_working_and_dissipation(engine, system, it)
@@ -91,10 +89,9 @@ def _add_working_and_dissipation(engine, system, it):
     nu, temp = q0[NU], q0[TEMP]
     a_cell = unpack_orientation(q0[A_ROWS].T)
     d_cell = 0.5 * (it.grad + np.swapaxes(it.grad, -1, -2))
-    pm = np.array([0.0, H_NU, -H_NU])[:, None]
-    p_pm = closures.pressure(nu + pm, temp, m)
-    eta_pm = closures.shear_viscosity(nu + pm, temp, m)
-    lam_pm = closures.bulk_viscosity(nu + pm, temp, m)
+    p, eta, lam = (closures.pressure(nu, temp, m), closures.shear_viscosity(nu, temp, m),
+                   closures.bulk_viscosity(nu, temp, m))
+    slopes = closures.volume_fraction_slopes(nu, temp, m)
     d_units = _unit_deformations()
     zero, one = np.zeros_like(nu), np.ones_like(nu)
     # states: q0; unit p, eta, lambda (the basis of sigma at D); viscous parts at D_k;
@@ -105,26 +102,23 @@ def _add_working_and_dissipation(engine, system, it):
                                    np.repeat(d_cell[None], n_a, axis=0)]),
                    np.concatenate([np.repeat(a_cell[None], 6, axis=0),
                                    a_cell + A_DIRECTIONS[:, None]]),
-                   np.array([p_pm[0], one, zero, zero, zero, zero] + [p_pm[0]] * n_a),
-                   np.array([eta_pm[0], zero, one, zero, eta_pm[0], eta_pm[0]]
-                            + [eta_pm[0]] * n_a),
-                   np.array([lam_pm[0], zero, zero, one, lam_pm[0], lam_pm[0]]
-                            + [lam_pm[0]] * n_a), m.alpha)
+                   np.array([p, one, zero, zero, zero, zero] + [p] * n_a),
+                   np.array([eta, zero, one, zero, eta, eta] + [eta] * n_a),
+                   np.array([lam, zero, zero, one, lam, lam] + [lam] * n_a), m.alpha)
     production = stress_working(sigma[0], d_cell)
     w_p, w_eta, w_lam = (stress_working(sigma[k], d_cell) for k in (1, 2, 3))
-    working_pm = p_pm * w_p + eta_pm * w_eta + lam_pm * w_lam
-    dissipation_pm = closures.collisional_dissipation(nu + pm, temp, m)
-    dissipation = dissipation_pm[0]
+    dissipation = closures.collisional_dissipation(nu, temp, m)
     # Newton in T: the pressure working -p tr D is linear in T, the viscous
     # working scales with T^(1/2) and Gamma with T^(3/2)
-    pressure_working = p_pm[0] * w_p
+    pressure_working = p * w_p
     viscous_working = production - pressure_working
     system.source[TEMP] += 0.5 * viscous_working + 0.5 * dissipation
     system.source_matrix[TEMP, TEMP] += (pressure_working + 0.5 * viscous_working
                                          - 1.5 * dissipation) / temp
     # Newton in nu of the local energy sources (g0 is steep in dense flow)
-    net = working_pm[1:3] - dissipation_pm[1:3]
-    system.local_coupling(TEMP, NU, (net[0] - net[1]) / (2 * H_NU), q0)
+    net_slope = (slopes["pressure"] * w_p + slopes["shear_viscosity"] * w_eta
+                 + slopes["bulk_viscosity"] * w_lam - slopes["dissipation"])
+    system.local_coupling(TEMP, NU, net_slope, q0)
     # Newton in A (exact: -sigma:D is affine in A)
     slope_a = stress_working(sigma[6:], d_cell) - production
     system.source_matrix[TEMP, A_ROWS] += slope_a

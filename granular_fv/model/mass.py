@@ -35,7 +35,7 @@ def add_mass(engine, system, it) -> None:
     system.convection[NU, VY] += nu_f * interior
     system.source[NU] += g.divergence(nu_f * vy_f * interior)
     pf = closures.pressure_factor(nu, m.restitution, m.nu_c)
-    dpf = _pressure_factor_derivative(nu, m)
+    dpf = closures.pressure_factor_derivative(nu, m.restitution, m.nu_c)
     p = rho * temp * pf
     p_nu_f = g.face_average(rho * temp * dpf)
     c_temp_f = g.face_average(rho * pf)
@@ -54,10 +54,3 @@ def add_mass(engine, system, it) -> None:
     it.mass_flux = rho * (nu_f * vy_f * interior + smooth_flux)
     it.mass_flux_divergence = g.divergence(it.mass_flux)
 
-
-def _pressure_factor_derivative(nu, m):
-    """d/d nu of closures.pressure_factor: 1 + 4(1+e) nu g0 + 2(1+e) nu^2 g0'."""
-    e = m.restitution
-    g0 = closures.radial_distribution(nu, m.nu_c)
-    dg0 = closures.radial_distribution_derivative(nu, m.nu_c)
-    return 1.0 + 2.0 * (1.0 + e) * (2.0 * nu * g0 + nu**2 * dg0)

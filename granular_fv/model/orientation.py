@@ -21,7 +21,6 @@ import numpy as np
 
 from granular_fv.model.energy import A_DIRECTIONS
 from granular_fv.model.reconstruction import GRADIENT_AXIS
-from granular_fv.model.viscous import H_NU
 from granular_fv.numerics.fields import A_ROWS, NU, TEMP, VELOCITY_AXIS, VELOCITY_ROWS, VY
 from granular_fv.physics.orientation import orientation_rate, orientation_rate_jacobian
 from granular_fv.physics.tensors import ISOTROPIC, pack_orientation, unpack_orientation
@@ -61,10 +60,8 @@ def add_orientation(engine, system, it) -> None:
     # Newton in T (relaxation ~ T^(1/2)), nu (psi(nu)) and L (the rate is linear in L)
     d_rate_d_temp = -0.5 * psi * np.sqrt(temp) / m.diameter / temp * (
         a5 - ISOTROPIC[:, None])
-    psi_pm = [engine.orientation.relaxation(nu + sgn * H_NU, m.aspect_ratio)
-              for sgn in (1.0, -1.0)]
-    d_rate_d_nu = -(psi_pm[0] - psi_pm[1]) / (2 * H_NU) * np.sqrt(temp) / m.diameter * (
-        a5 - ISOTROPIC[:, None])
+    d_rate_d_nu = -engine.orientation.relaxation_derivative(nu, m.aspect_ratio) * np.sqrt(
+        temp) / m.diameter * (a5 - ISOTROPIC[:, None])
     system.local_coupling(A_ROWS, TEMP, d_rate_d_temp, q0)
     system.local_coupling(A_ROWS, NU, d_rate_d_nu, q0)
     for col, d_rate in zip(VELOCITY_ROWS, rate_slopes, strict=True):

@@ -21,9 +21,6 @@ from granular_fv.physics.material import Material
 from granular_fv.physics.stress import stress
 from granular_fv.physics.tensors import unpack_orientation
 
-#: Step of the central differences in nu (closures are smooth away from nu = 0.4).
-H_NU = 1e-7
-
 
 class ViscousFlux:
     """K = -d sigma_iy / d(dv_k/dy) (2, 2, ...) for a material (Eq. 4)."""
@@ -54,22 +51,25 @@ class ViscousFlux:
         m = self.material
         eta = closures.shear_viscosity(nu, temperature, m)
         lam = closures.bulk_viscosity(nu, temperature, m)
+        return self._combine(eta, lam, a5)
+
+    def _combine(self, eta, lam, a5):
+        """eta (B_0 + sum_j A_j B_j) + lambda B_lambda (2, 2, ...)."""
         shape = np.einsum("jik,j...->ik...", self.bj, np.asarray(a5, float))
         shape += self.b0.reshape(self.b0.shape + (1,) * (shape.ndim - 2))
-        return eta * shape + lam * np.multiply.outer(self.blam, np.ones(np.shape(nu)))
+        return eta * shape + lam * np.multiply.outer(self.blam, np.ones(np.shape(eta)))
 
     def derivatives(self, qf, k_face):
         """The columns (nu, T, the five A components) and dK/d q_col (cols, 2, 2, faces)
         at the face states qf.
 
-        Exact in A (K is affine in A) and T (K scales with T^(1/2)); a central
-        difference in nu, both states evaluated as one batch.
+        Exact: K is affine in A, scales with T^(1/2), and its nu-derivative is that of
+        eta and lambda (:func:`~granular_fv.physics.closures.volume_fraction_slopes`).
         """
         nu, temp, a5 = qf[NU], qf[TEMP], qf[A_ROWS]
-        eta = closures.shear_viscosity(nu, temp, self.material)
-        pm = np.array([H_NU, -H_NU])[:, None]
-        k_pm = self.coefficients(nu + pm, np.broadcast_to(temp, (2,) + temp.shape),
-                                 np.broadcast_to(a5[:, None], (5, 2) + temp.shape))
+        m = self.material
+        eta = closures.shear_viscosity(nu, temp, m)
+        slopes = closures.volume_fraction_slopes(nu, temp, m)
+        dk_dnu = self._combine(slopes["shear_viscosity"], slopes["bulk_viscosity"], a5)
         cols = [NU, TEMP] + list(range(A_ROWS.start, A_ROWS.stop))
-        return cols, np.concatenate([[(k_pm[:, :, 0] - k_pm[:, :, 1]) / (2.0 * H_NU),
-                                      k_face / (2.0 * temp)], eta * self.bj[..., None]])
+        return cols, np.concatenate([[dk_dnu, k_face / (2.0 * temp)], eta * self.bj[..., None]])
