@@ -207,24 +207,13 @@ class _Input:
             k = next((w for w, b in schema.WALLS_ALIASES.items() if b == k), k)
         return f"{prefix}.{k}"
 
-    def to_raw(self) -> dict:
-        raw: dict = {}
-        for path, value in self.values.items():
-            table = raw
-            for part in path[:-1]:
-                table = table.setdefault(part, {})
-            table[path[-1]] = value
-        return raw
-
 
 # --- validation -------------------------------------------------------------
 
 
 def _build(data: _Input) -> Case:
-    """Validate: values, applicability (to the kind, to each wall's conditions), cross-checks.
-
-    A key that does not apply is an error if the user wrote it, else dropped (stored data).
-    """
+    """Validate values, applicability (to the kind, to each wall's conditions: a key that
+    does not apply is an error if the user wrote it, else dropped), then cross-checks."""
     src, kind_field = data.source, _fields(schema.CaseSection)["kind"]
     if ("case", "kind") not in data.values:
         raise CaseError(f"{src}: missing required key case.kind (which problem to solve, "
@@ -256,8 +245,7 @@ def _build(data: _Input) -> Case:
 
 
 def _boundary(data: _Input, side: str, values: dict) -> schema.BoundarySection:
-    """One wall; a key that does not apply with its type, temperature or orientation is an
-    error if the user wrote it, else dropped."""
+    """One wall, without the keys that do not apply with its conditions."""
     wall = schema.BoundarySection(**values)
     for k in [k for k in values if not wall.applies(k)]:
         path = ("boundaries", side, k)
@@ -343,10 +331,22 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 def apply_overrides(raw: dict, overrides: dict[str, Any], source: str) -> None:
     """Put ``{"section.key": value}`` overrides (also ``boundaries.SIDE.key``, and
-    ``walls.key`` for both walls) into raw case data, rewritten in the validated layout."""
-    data = _Input.read(raw, source, overrides=overrides)
-    raw.clear()
-    raw.update(data.to_raw())
+    ``walls.key`` for both walls) into raw case data (validated afterwards)."""
+    _Input.read(raw, source, overrides=overrides)  # the names and the tables on their paths
+    for name, value in overrides.items():
+        parts = name.split(".")
+        if parts[0] == "boundaries" and "walls" in raw:  # the shorthand, spelled per side
+            walls = raw.pop("walls")
+            raw["boundaries"] = {side: {schema.WALLS_ALIASES.get(k, k): v
+                                        for k, v in walls.items()} for side in BOUNDARY_SIDES}
+        paths = ([["boundaries", side, schema.WALLS_ALIASES.get(parts[1], parts[1])]
+                  for side in BOUNDARY_SIDES] if parts[0] == "walls" and "boundaries" in raw
+                 else [parts])
+        for path in paths:
+            table = raw
+            for part in path[:-1]:
+                table = table.setdefault(part, {})
+            table[path[-1]] = value
 
 
 def read_toml(path: Path, what: str = "case") -> dict:
@@ -378,8 +378,8 @@ def case_from_json(text: str, source: str) -> Case:
 
 def describe_keys() -> str:
     """Every key with its default, range, case kinds and meaning (``granular-fv keys``)."""
-    lines = [f"  {'key':22s} {'default':14s} {'allowed':24s} {'case kinds':18s} meaning "
-             f"(case kinds all: {', '.join(CASE_KINDS)})"]
+    lines = [f"  {'key':22s} {'default':14s} {'case kinds':18s} {'allowed':24s} meaning   "
+             f"(case kinds: all = {', '.join(CASE_KINDS)})"]
     for sname, cls in LAYOUT.items():
         lines.append("[boundaries.bottom] (y = 0) and [boundaries.top] (y = H); [walls]: both, "
                      "with velocity for type" if sname == "boundaries" else f"[{sname}]")
@@ -392,6 +392,6 @@ def describe_keys() -> str:
                                for v in allowed)
             kinds = schema.kinds_of(sname, f.name)
             kinds = "all" if kinds == CASE_KINDS else ", ".join(kinds)
-            lines.append(f"  {f.name:22s} {default:14s} {_fmt_range(m):24s} {kinds:18s} "
+            lines.append(f"  {f.name:22s} {default:14s} {kinds:18s} {_fmt_range(m):24s} "
                          f"{m['doc']}{unit}" + (f" (only with {when})" if when else ""))
     return "\n".join(lines)
