@@ -24,7 +24,7 @@ from common import best_time, machine, write_results
 from scipy.sparse.linalg import splu
 
 from granular_fv import load_case
-from granular_fv.workflows.simulation import simulation_from_case
+from granular_fv.workflows.run import simulation_from_case
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "shear_cell.json"

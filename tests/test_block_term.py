@@ -18,7 +18,7 @@ from granular_fv.numerics.fipy_terms import (
     FullyImplicitSourceTerm,
     linear_solver,
 )
-from granular_fv.workflows.simulation import simulation_from_case
+from granular_fv.workflows.run import simulation_from_case
 from tests.test_shear_cell import CASES, SMALL
 
 

@@ -15,7 +15,7 @@ from helpers import CASES
 
 from granular_fv import load_case
 from granular_fv.numerics.fields import ENGINE_FIELDS, NF
-from granular_fv.workflows.simulation import simulation_from_case
+from granular_fv.workflows.run import simulation_from_case
 
 
 def residual_and_matrix(engine, x, dt):

@@ -18,8 +18,7 @@ from granular_fv.physics import closures
 from granular_fv.physics.material import Material
 from granular_fv.physics.orientation import OrientationParameters
 from granular_fv.physics.tensors import ISOTROPIC
-from granular_fv.workflows.run import run
-from granular_fv.workflows.simulation import simulation_from_case
+from granular_fv.workflows.run import run, simulation_from_case
 
 MATERIAL = Material(2500.0, 1e-3, 0.9, 0.5, 0.8, 0.67)
 

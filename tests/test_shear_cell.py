@@ -15,8 +15,8 @@ from granular_fv import load_case, open_snapshots, run
 from granular_fv.numerics.fields import FIELDS
 from granular_fv.physics.orientation import check_orientation
 from granular_fv.physics.tensors import unpack_orientation
-from granular_fv.workflows.run import homogeneous_problem
-from granular_fv.workflows.simulation import simulation_from_case
+from granular_fv.problems.homogeneous_shear import HomogeneousShear
+from granular_fv.workflows.run import simulation_from_case
 
 SMALL = {"grid.ny": 40, "output.progress": 0.0}
 #: Largest relative shift of mean(nu) the exact-mass step may apply: at 100 s steps the mean
@@ -27,8 +27,8 @@ MASS_ROUND_OFF = 1e-9
 
 def homogeneous_reference(case):
     """The direct steady homogeneous solve at the cell's nominal shear rate U/H."""
-    hom = case.replace({"case.kind": "homogeneous_shear", "flow.shear_rate": case.shear_rate()})
-    prob = homogeneous_problem(hom)
+    prob = HomogeneousShear(case.material_model(), case.orientation_model(), case.flow.nu,
+                            case.shear_rate(), case.temperature.mode, case.temperature.tstar)
     temp, a5 = prob.steady_state()
     return prob.diagnostics(temp, a5)
 

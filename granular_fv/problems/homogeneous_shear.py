@@ -22,10 +22,12 @@ from scipy.optimize import root
 
 from granular_fv.physics import balance, closures
 from granular_fv.physics.derived import derived_fields
-from granular_fv.physics.fields import A_ROWS, FIELDS, NU, TEMP, VX
+from granular_fv.physics.fields import A_COMPONENTS, A_ROWS, FIELDS, NU, TEMP, VX
+from granular_fv.physics.invariants import check_state
 from granular_fv.physics.material import Material
 from granular_fv.physics.orientation import OrientationParameters, check_orientation
 from granular_fv.physics.tensors import ISOTROPIC, simple_shear_gradient, unpack_orientation
+from granular_fv.problems.base import Problem
 
 
 class SteadyStateError(RuntimeError):
@@ -234,3 +236,92 @@ class HomogeneousShear:
         return derived_fields(self.nu, temperature, a_components,
                               simple_shear_gradient(self.shear_rate), self.material,
                               self.shear_rate)
+
+
+# --- the case kind ---------------------------------------------------------------
+
+
+class HomogeneousModel:
+    """The 0-D problem as a time-loop model: state ``[T, A5]``, one step per output
+    interval, integrated by :meth:`HomogeneousShear.integrate`."""
+
+    fixed_steps = True
+    field_names = ("T",) + A_COMPONENTS
+
+    def __init__(self, solver: HomogeneousShear):
+        self.solver = solver
+        self.x = np.zeros(6)
+
+    @property
+    def state(self) -> np.ndarray:
+        return self.x.copy()
+
+    def set_state(self, x) -> None:
+        self.x = np.array(x, dtype=float)
+
+    def step(self, dt, t_new, scales):
+        temps, a5s = self.solver.integrate(self.x[0], self.x[1:], [t_new - dt, t_new])
+        self.x = np.concatenate([[temps[-1]], a5s[-1]])
+        return True, 0, self.rate(self.x, None, dt), 0.0
+
+    def rate(self, new, old, dt) -> float:
+        """The largest scaled rate of change of the state (per strain unit)."""
+        return float(np.max(np.abs(self.solver.scaled_rhs(0.0, self.solver.state(new[0],
+                                                                                   new[1:])))))
+
+    def location(self, _point) -> str:
+        return "the homogeneous state"
+
+    def check(self, x, t, step) -> None:
+        check_state(t, step, self.solver.nu, x[0], x[1:], self.solver.material.nu_c,
+                    where=self.location)
+
+    def snapshot(self, x, t):
+        return self.fields(np.float64(x[0]), np.asarray(x[1:])), {}
+
+    def fields(self, temperature, a5) -> dict:
+        """Every stored field of homogeneous state(s) T (...), A5 (..., 5)."""
+        shape = np.shape(temperature)
+        return {"nu": np.full(shape, self.solver.nu), "vx": np.zeros(shape),
+                "vy": np.zeros(shape), "T": temperature, "dpdy": np.zeros(shape),
+                **{name: a5[..., k] for k, name in enumerate(A_COMPONENTS)},
+                **self.solver.diagnostics(temperature, a5)}
+
+
+class HomogeneousShearProblem(Problem):
+    """Case kind ``homogeneous_shear``: transient from the initial T and A, or the
+    direct steady solve (``run.method = "steady"``)."""
+
+    kind = "homogeneous_shear"
+
+    def solver(self) -> HomogeneousShear:
+        c = self.case
+        return HomogeneousShear(c.material_model(), c.orientation_model(), c.flow.nu,
+                                c.flow.shear_rate, c.temperature.mode, c.temperature.tstar)
+
+    def model(self) -> HomogeneousModel:
+        return HomogeneousModel(self.solver())
+
+    def initial_state(self, model) -> np.ndarray:
+        t = self.case.temperature
+        tstar = t.tstar if t.mode == "prescribed" else t.initial_tstar
+        return np.concatenate([[tstar * model.solver.temperature_scale],
+                               self.case.initial_orientation()])
+
+    def field_scales(self) -> np.ndarray:
+        return np.ones(6)
+
+    @property
+    def file_attrs(self) -> dict:
+        return {"solution": self.case.run.method}
+
+    def state_from_snapshot(self, fields: dict) -> np.ndarray:
+        return np.array([float(fields["T"])] + [float(fields[n]) for n in A_COMPONENTS])
+
+    def direct_solution(self, path):
+        """The direct steady solve's fields (run.method = "steady"), or None."""
+        if self.case.run.method != "steady":
+            return None
+        model = self.model()
+        temperature, a5 = model.solver.steady_state()
+        return model.fields(np.float64(temperature), a5)

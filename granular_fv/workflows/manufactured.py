@@ -155,13 +155,14 @@ def verification_engine(n: int, state: ManufacturedState, source_extensions=None
 def steady_errors(n: int, state: ManufacturedState = ManufacturedState(),
                   source_extensions=None, **extensions):
     """Scaled errors |q - q*| / scale (9, n) of the steady manufactured problem."""
+    from granular_fv.problems.base import EngineModel
     from granular_fv.workflows.simulation import Schedule, Simulation
 
     engine = verification_engine(n, state, source_extensions, **extensions)
     schedule = Schedule(t_end=1e4, dt=1e-3, dt_max=1e3, output_every=1e9, steady_tol=1e-13,
                         time_scale=0.01, max_wall_time=600.0, max_steps=5000,
                         progress_interval=0.0)
-    status = Simulation(engine, schedule, SCALES, 100.0).run(write_initial=False)
+    status = Simulation(EngineModel(engine, 100.0), schedule, SCALES).run(write_initial=False)
     if status != "steady":
         raise RuntimeError(f"manufactured problem on {n} cells did not reach steady state")
     exact = state.fields(engine.geometry.y, 0.0)[0]

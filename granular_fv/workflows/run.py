@@ -8,12 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from granular_fv.errors import DivergenceError, InputError
+from granular_fv.errors import InputError
 from granular_fv.io.case import Case, CaseError, case_from_json
-from granular_fv.io.progress import Progress
 from granular_fv.io.snapshots import SnapshotWriter, read_last
-from granular_fv.physics.tensors import unpack_orientation
-from granular_fv.problems.homogeneous_shear import HomogeneousShear
+from granular_fv.problems import problem_for
+from granular_fv.workflows.simulation import Schedule, Simulation
 
 log = logging.getLogger(__name__)
 
@@ -60,85 +59,25 @@ def prepare_output(case: Case, output, overwrite: bool, restart: bool) -> Path:
     return path
 
 
-def homogeneous_problem(case: Case) -> HomogeneousShear:
-    return HomogeneousShear(case.material_model(), case.orientation_model(), case.flow.nu,
-                            case.flow.shear_rate, case.temperature.mode, case.temperature.tstar)
+def schedule_of(case: Case, model, quiet: bool = False) -> Schedule:
+    """Stop criteria and output times from the case's [run] and [output]; a model with
+    fixed steps steps once per output interval."""
+    r, o = case.run, case.output
+    dt = o.every if model.fixed_steps else r.dt
+    dt_max = o.every if model.fixed_steps else r.dt_max
+    return Schedule(r.t_end, dt, dt_max, o.every, r.steady_tol, 1.0 / case.shear_rate(),
+                    r.max_wall_time, r.max_steps, 0.0 if quiet else o.progress,
+                    o.exact_times)
 
 
-def check_state(time, step, nu, temperature, a5, nu_c, where=lambda i: f"cell {i}"):
-    """Invariants: 0 < nu < nu_c, T > 0, tr A = 1, A >= 0; raise DivergenceError."""
-    nu, temperature = np.atleast_1d(nu), np.atleast_1d(temperature)
-    a5 = np.atleast_2d(a5)
-    for name, bad in (("nu", ~((nu > 0) & (nu < nu_c))), ("T", ~(temperature > 0))):
-        if np.any(bad):
-            i = int(np.argmax(bad))
-            raise DivergenceError(time, step, name, where(i),
-                                  f"{name} = {[nu, temperature][name == 'T'][i]!r} is outside "
-                                  f"{'(0, nu_c)' if name == 'nu' else '(0, inf)'}")
-    a = unpack_orientation(a5)
-    lam = np.linalg.eigvalsh(a)
-    if not np.all(np.isfinite(lam)) or np.any(lam[..., 0] < -1e-9):
-        i = int(np.argmin(np.nan_to_num(lam[..., 0], nan=-np.inf)))
-        raise DivergenceError(time, step, "A", where(i),
-                              f"A is not positive semi-definite (eigenvalue {lam[i, 0]:.3g})")
-
-
-def _run_homogeneous(case: Case, path: Path, restart: bool, quiet: bool) -> RunResult:
-    prob = homogeneous_problem(case)
-    m = case.material_model()
-    attrs = {"solution": case.run.method}
-    fields_of = lambda t, a5: {  # noqa: E731
-        "nu": np.full(np.shape(t), case.flow.nu), "vx": np.zeros(np.shape(t)),
-        "vy": np.zeros(np.shape(t)), "T": t, "dpdy": np.zeros(np.shape(t)),
-        **{name: a5[..., k] for k, name in enumerate(("Axx", "Ayy", "Axy", "Axz", "Ayz"))},
-        **prob.diagnostics(t, a5),
-    }
-    if case.run.method == "steady":
-        temperature, a5 = prob.steady_state()
-        with SnapshotWriter(path, case.to_json(), {}, extra_attrs=attrs) as w:
-            w.write(0.0, 0, 0.0, fields_of(np.float64(temperature), a5))
-        return RunResult(path, "steady_solve", 0.0, 0, _scalars(fields_of(temperature, a5)))
-
-    if restart:
-        last = read_last(path)
-        t0, step = last["time"], last["step"]
-        temperature = float(last["fields"]["T"])
-        a5 = np.array([last["fields"][n] for n in ("Axx", "Ayy", "Axy", "Axz", "Ayz")])
-        writer = SnapshotWriter(path, None, {}, append=True)
-    else:
-        t0, step = 0.0, 0
-        temperature = case.temperature.initial_tstar * prob.temperature_scale
-        if case.temperature.mode == "prescribed":
-            temperature = case.temperature.tstar * prob.temperature_scale
-        a5 = case.initial_orientation()
-        writer = SnapshotWriter(path, case.to_json(), {}, extra_attrs=attrs)
-        writer.write(t0, step, case.output.every, fields_of(np.float64(temperature), a5))
-    progress = Progress(t0, case.run.t_end, 0 if quiet else case.output.progress)
-    status = "end_time"
-    with writer:
-        t = t0
-        while t < case.run.t_end * (1 - 1e-12):
-            t_prev, t_next = t, min(t + case.output.every, case.run.t_end)
-            ts, as_ = prob.integrate(temperature, a5, [t, t_next])
-            temperature, a5, t, step = float(ts[-1]), as_[-1], t_next, step + 1
-            check_state(t, step, case.flow.nu, temperature, a5, m.nu_c,
-                        where=lambda i: "the homogeneous state")
-            writer.write(t, step, case.output.every, fields_of(np.float64(temperature), a5))
-            rate = np.max(np.abs(prob.scaled_rhs(0.0, prob.state(temperature, a5))))
-            progress.update(step, t, t - t_prev, rate)
-            if case.run.steady_tol > 0 and rate < case.run.steady_tol:
-                status = "steady"
-                break
-            if progress.wall > case.run.max_wall_time:
-                status = "wall_time"
-                break
-        progress.update(step, t, case.output.every, rate if step else 0.0, force=not quiet,
-                        note=status)
-    return RunResult(path, status, t, step, _scalars(fields_of(np.float64(temperature), a5)))
-
-
-def _scalars(fields: dict) -> dict:
-    return {k: float(np.mean(v)) for k, v in fields.items()}
+def simulation_from_case(case: Case, writer: SnapshotWriter | None = None,
+                         quiet: bool = False) -> Simulation:
+    """The Simulation of a case, at its initial state (the problem from the registry)."""
+    problem = problem_for(case)
+    model = problem.model()
+    sim = Simulation(model, schedule_of(case, model, quiet), problem.field_scales(), writer)
+    model.set_state(problem.initial_state(model))
+    return sim
 
 
 def run(case: Case, output=None, *, overwrite: bool = False, restart: bool = False,
@@ -149,9 +88,26 @@ def run(case: Case, output=None, *, overwrite: bool = False, restart: bool = Fal
     solution diverges (the last good state is then already on disk).
     """
     path = prepare_output(case, output, overwrite, restart)
-    if case.kind == "homogeneous_shear":
-        return _run_homogeneous(case, path, restart, quiet)
-    from granular_fv.workflows.simulation import run_engine_case
-
-    return run_engine_case(case, path, restart=restart, quiet=quiet)
-
+    problem = problem_for(case)
+    direct = problem.direct_solution(path)
+    if direct is not None:
+        with SnapshotWriter(path, case.to_json(), problem.grid, walls=problem.wall_fields,
+                            extra_attrs=problem.file_attrs) as w:
+            w.write(0.0, 0, 0.0, direct)
+        return RunResult(path, "steady_solve", 0.0, 0,
+                         {k: float(np.mean(v)) for k, v in direct.items()})
+    sim = simulation_from_case(case, quiet=quiet)
+    if restart:
+        last = read_last(path)
+        sim.model.set_state(problem.state_from_snapshot(last["fields"]))
+        sim.time, sim.step, sim.dt = last["time"], last["step"], last["dt_next"]
+        writer = SnapshotWriter(path, None, problem.grid, append=True,
+                                walls=problem.wall_fields)
+    else:
+        writer = SnapshotWriter(path, case.to_json(), problem.grid, walls=problem.wall_fields,
+                                extra_attrs=problem.file_attrs)
+    sim.writer = writer
+    with writer:
+        status = sim.run(write_initial=not restart)
+        final = problem.final_scalars(sim)
+    return RunResult(path, status, sim.time, sim.step, final, sim.sweeps)

@@ -1,0 +1,114 @@
+"""What a problem (one case kind) provides, and the engine as a time-loop model.
+
+A problem turns a validated case into everything a run needs: the model that
+:class:`~granular_fv.workflows.simulation.Simulation` drives, its initial
+state, the field scales of the sweep and steady tolerances, the time scale, the
+grid and wall datasets of its snapshot file, and the scalars a run reports.
+The runner (:mod:`granular_fv.workflows.run`) picks the problem class by
+``case.kind`` from :data:`granular_fv.problems.PROBLEMS`; docs/architecture.md
+has the recipe for adding one.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from granular_fv.io.case import Case
+from granular_fv.numerics.fields import A_ROWS, ENGINE_FIELDS, NU, TEMP
+from granular_fv.physics.derived import derived_fields
+from granular_fv.physics.invariants import check_state
+
+log = logging.getLogger(__name__)
+
+
+class Problem:
+    """Base of the problems: the case and the pieces every kind defines."""
+
+    kind = ""
+    #: dataset specs of the per-wall quantities of the snapshot file (none without walls)
+    wall_fields: tuple = ()
+
+    def __init__(self, case: Case):
+        self.case = case
+
+    # every kind defines these
+    def model(self):  # the object the Simulation drives (built once per run)
+        raise NotImplementedError
+
+    def initial_state(self, model) -> np.ndarray:
+        raise NotImplementedError
+
+    def field_scales(self) -> np.ndarray:
+        raise NotImplementedError
+
+    @property
+    def grid(self) -> dict:
+        """Cell-centre coordinates by axis name, for the snapshot file."""
+        return {}
+
+    @property
+    def file_attrs(self) -> dict:
+        """Extra root attributes of the snapshot file."""
+        return {}
+
+    def state_from_snapshot(self, fields: dict) -> np.ndarray:
+        """The model state stored in a snapshot's fields (for restarts)."""
+        raise NotImplementedError
+
+    def final_scalars(self, sim) -> dict:
+        """Scalar diagnostics of the final state (the study table's columns)."""
+        fields, _ = sim.snapshot()
+        return {k: float(np.mean(v)) for k, v in fields.items()}
+
+    def direct_solution(self, path):
+        """A run that is not a time loop (a direct steady solve), or None."""
+        return None
+
+
+class EngineModel:
+    """A finite-volume :class:`~granular_fv.model.engine.Engine` as a time-loop model.
+
+    ``shear_rate`` [1/s] scales the dimensionless outputs (T*, p*, tau*).
+    """
+
+    fixed_steps = False
+    field_names = ENGINE_FIELDS
+
+    def __init__(self, engine, shear_rate: float):
+        self.engine = engine
+        self.shear_rate = shear_rate
+
+    @property
+    def state(self) -> np.ndarray:
+        return self.engine.state
+
+    def set_state(self, q) -> None:
+        self.engine.set_state(q)
+
+    def step(self, dt, t_new, scales):
+        return self.engine.step(dt, t_new, scales)
+
+    def location(self, cell) -> str:
+        return f"cell {cell} (y = {self.engine.geometry.y[cell]:.6g} m)"
+
+    def check(self, q, t, step) -> None:
+        check_state(t, step, q[NU], q[TEMP], q[A_ROWS].T, self.engine.material.nu_c,
+                    where=self.location)
+
+    def snapshot(self, q, t):
+        """State and derived fields (each (n,)) and wall quantities (each (2,)), from one
+        evaluation of the discrete operator."""
+        e = self.engine
+        it = e.assemble(q, t)
+        out = {name: q[k] for k, name in enumerate(ENGINE_FIELDS)}
+        out.update(derived_fields(q[NU], q[TEMP], q[A_ROWS].T, it.grad, e.material,
+                                  self.shear_rate))
+        negative = out["production"] < 0
+        if np.any(negative):  # possible for alpha > 1/2 in extension-dominated flow
+            y = e.geometry.y[negative]
+            log.warning("t = %.6g s: stress working -sigma:D < 0 in %d cells (y = %.4g .. "
+                        "%.4g m), min %.3g W/m^3", t, int(negative.sum()), y.min(), y.max(),
+                        float(out["production"].min()))
+        return out, e.wall_diagnostics(q, it)

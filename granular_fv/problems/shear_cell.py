@@ -1,0 +1,121 @@
+"""Plane Couette cell (case kind ``shear_cell``): a closed 1D gap between moving walls.
+
+Walls at y = 0 ("bottom", moving at -U/2) and y = H ("top", +U/2), conditions
+per side from ``[boundaries.bottom]`` / ``[boundaries.top]`` (docs/physics.md
+section 7); the mean volume fraction is ``flow.nu``.  The nominal shear rate
+U/H sets the dimensionless outputs and the time scale.  With adiabatic no-slip
+walls the steady state is exactly the homogeneous one (tests/test_shear_cell.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granular_fv.io.snapshots import WALL_FIELDS, WALLS
+from granular_fv.model.boundaries import WallCondition
+from granular_fv.model.engine import Engine, SweepSettings
+from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX, VY
+from granular_fv.physics.closures import pressure
+from granular_fv.problems.base import EngineModel, Problem
+
+
+def walls_from_case(case) -> tuple[WallCondition, WallCondition]:
+    """The engine's walls: ``case.boundary("bottom")`` at y = 0 moving at -U/2 and
+    ``case.boundary("top")`` at y = H moving at +U/2 (U = flow.wall_speed)."""
+    u = case.flow.wall_speed
+    walls = []
+    for side, sign in (("bottom", -1.0), ("top", 1.0)):
+        b = case.boundary(side)
+        a_wall = tuple(float(v) for v in case.boundary_orientation(side))
+        walls.append(WallCondition(b.type, sign * 0.5 * u, b.specularity, b.temperature,
+                                   b.wall_temperature, b.wall_restitution, b.orientation,
+                                   a_wall))
+    return tuple(walls)
+
+
+def gravity_vector(case) -> tuple[float, float]:
+    """g = |g| (sin beta, -cos beta) [m/s^2] (docs/physics.md section 1)."""
+    g = case.gravity
+    beta = np.radians(g.incline_deg)
+    return (g.magnitude * np.sin(beta), -g.magnitude * np.cos(beta))
+
+
+def prescribed_temperature(case) -> float | None:
+    """T = T* (d gamma_dot)^2 at the nominal shear rate in prescribed mode, else None."""
+    if case.temperature.mode != "prescribed":
+        return None
+    return case.temperature.tstar * (case.material.diameter * case.shear_rate()) ** 2
+
+
+def wall_outputs(walls: dict) -> dict[str, float]:
+    """Scalar outputs ``wall_<name>_<bottom|top>`` of the wall diagnostics."""
+    return {f"wall_{name}_{side}": float(values[k])
+            for name, values in walls.items() for k, side in enumerate(WALLS)}
+
+
+class ShearCellProblem(Problem):
+    """The 1D shear cell."""
+
+    kind = "shear_cell"
+    wall_fields = WALL_FIELDS
+
+    def engine(self) -> Engine:
+        case = self.case
+        return Engine(case.material_model(), case.orientation_model(), case.grid.ny,
+                      case.grid.height, walls_from_case(case), gravity_vector(case),
+                      SweepSettings(case.solver.sweep_tol, case.solver.max_sweeps,
+                                    assembly=case.solver.assembly),
+                      prescribed_temperature=prescribed_temperature(case),
+                      orientation_diffusivity=case.orientation.diffusivity,
+                      density_gradient_flux=case.temperature.density_gradient_flux)
+
+    def model(self) -> EngineModel:
+        return EngineModel(self.engine(), self.case.shear_rate())
+
+    def initial_state(self, model) -> np.ndarray:
+        """Cosine perturbation of nu and T, linear v_x, the given A, G from p."""
+        case, engine = self.case, model.engine
+        y, h = engine.geometry.y, case.grid.height
+        eps = case.flow.initial_perturbation
+        wave = np.cos(np.pi * y / h)
+        q = np.zeros((len(ENGINE_FIELDS), len(y)))
+        q[NU] = case.flow.nu * (1 + eps * wave)
+        q[VX] = case.flow.wall_speed * (y / h - 0.5)
+        q[VY] = 0.0
+        t_scale = (case.material.diameter * case.shear_rate()) ** 2
+        q[TEMP] = case.temperature.initial_tstar * t_scale * (1 - eps * wave)
+        if case.temperature.mode == "prescribed":
+            q[TEMP] = prescribed_temperature(case)
+        q[A_ROWS] = case.initial_orientation()[:, None]
+        q[DPDY] = engine.cell_pressure_gradient(q)
+        return q
+
+    def field_scales(self) -> np.ndarray:
+        """Typical magnitudes for the sweep and steady tolerances."""
+        case = self.case
+        s = np.ones(len(ENGINE_FIELDS))
+        s[NU] = case.flow.nu
+        s[VX] = s[VY] = case.flow.wall_speed
+        tstar = (case.temperature.tstar if case.temperature.mode == "prescribed"
+                 else case.temperature.initial_tstar)
+        s[TEMP] = tstar * (case.material.diameter * case.shear_rate()) ** 2
+        # G enters the equations only times dy (pressure smoothing, wall extrapolation)
+        dy = case.grid.height / case.grid.ny
+        s[DPDY] = pressure(case.flow.nu, s[TEMP], case.material_model()) / dy
+        return s
+
+    @property
+    def grid(self) -> dict:
+        ny, h = self.case.grid.ny, self.case.grid.height
+        return {"y": (np.arange(ny) + 0.5) * (h / ny)}
+
+    def state_from_snapshot(self, fields: dict) -> np.ndarray:
+        return np.array([fields[name] for name in ENGINE_FIELDS])
+
+    def final_scalars(self, sim) -> dict:
+        fields, walls = sim.snapshot()
+        final = {k: float(np.mean(v)) for k, v in fields.items()}
+        final.update(wall_outputs(walls))
+        final["rate"] = sim.rate
+        final["max_mass_correction"] = sim.engine.max_mass_correction
+        return final
