@@ -11,26 +11,18 @@ Public API: :func:`load_case`, :func:`run`, :func:`open_snapshots`,
 Conventions: :mod:`granular_fv.physics.tensors`.
 """
 
-__version__ = "0.1.0"
-
-import os as _os  # noqa: E402
+import os as _os
 
 # The engine works on many small (10, 10) blocks; threaded BLAS only contends for
 # cores there (measured in bench/bench_coupling.py).  Users may override.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     _os.environ.setdefault(_var, "1")
 
+# FiPy is imported only when a finite-volume problem is built.
 from granular_fv.io.case import Case, CaseError, load_case  # noqa: E402
 from granular_fv.io.snapshots import open_snapshots  # noqa: E402
+from granular_fv.version import __version__  # noqa: E402
 from granular_fv.workflows.run import run  # noqa: E402
+from granular_fv.workflows.simulation import Simulation  # noqa: E402
 
-
-def __getattr__(name):
-    if name == "Simulation":  # FiPy is imported only when the engine is used
-        from granular_fv.workflows.simulation import Simulation
-
-        return Simulation
-    raise AttributeError(name)
-
-
-__all__ = ["Case", "CaseError", "Simulation", "load_case", "open_snapshots", "run"]
+__all__ = ["Case", "CaseError", "Simulation", "__version__", "load_case", "open_snapshots", "run"]

@@ -25,6 +25,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from granular_fv.version import __version__
+
 FORMAT = "granular_fv.io.snapshots"
 FORMAT_VERSION = 1
 
@@ -79,12 +81,6 @@ WALL_FIELDS = (
 WALLS = ("bottom", "top")
 
 
-def _version() -> str:
-    from granular_fv import __version__
-
-    return __version__
-
-
 class SnapshotWriter:
     """Append snapshots to one HDF5 file.  Use as a context manager."""
 
@@ -106,7 +102,7 @@ class SnapshotWriter:
     def _create(self, case_json, grid):
         f = self.file
         f.attrs.update(format=FORMAT, format_version=FORMAT_VERSION,
-                       granular_fv_version=_version(), case=case_json,
+                       granular_fv_version=__version__, case=case_json,
                        created=_dt.datetime.now(_dt.UTC).isoformat())
         shape = ()
         g = f.create_group("grid")

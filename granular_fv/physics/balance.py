@@ -54,13 +54,13 @@ def velocity_gradient(dq) -> np.ndarray:
     return grad
 
 
-def state_stress(q, grad, m: Material) -> np.ndarray:
-    """sigma (..., 3, 3) of Eq. 4 at states q with velocity gradients L [Pa]."""
+def state_stress(q, grad, m: Material, coefficients=None) -> np.ndarray:
+    """sigma (..., 3, 3) of Eq. 4 at states q with velocity gradients L [Pa]
+    (``coefficients``: :func:`~granular_fv.physics.closures.kinetic_coefficients` at q)."""
     d, _ = kinematics(grad)
     a = unpack_orientation(np.moveaxis(np.asarray(q, float)[A_ROWS], 0, -1))
-    nu, temp = q[NU], q[TEMP]
-    return stress(d, a, closures.pressure(nu, temp, m), closures.shear_viscosity(nu, temp, m),
-                  closures.bulk_viscosity(nu, temp, m), m.alpha)
+    c = closures.kinetic_coefficients(q[NU], q[TEMP], m) if coefficients is None else coefficients
+    return stress(d, a, c["pressure"], c["shear_viscosity"], c["bulk_viscosity"], m.alpha)
 
 
 def y_fluxes(q, dq, m: Material, extensions: Extensions = Extensions()) -> np.ndarray:
@@ -76,8 +76,8 @@ def y_fluxes(q, dq, m: Material, extensions: Extensions = Extensions()) -> np.nd
 def fluctuation_energy_source(q, grad, m: Material) -> np.ndarray:
     """-sigma:D - Gamma [W/m^3]: the local part of the energy balance."""
     d, _ = kinematics(grad)
-    production = stress_working(state_stress(q, grad, m), d)
-    return production - closures.collisional_dissipation(q[NU], q[TEMP], m)
+    c = closures.kinetic_coefficients(q[NU], q[TEMP], m)
+    return stress_working(state_stress(q, grad, m, c), d) - c["dissipation"]
 
 
 def rates(q, dq, flux_divergence, m: Material, orientation: OrientationParameters,

@@ -114,19 +114,19 @@ def _correction_derivative(nu, nu_c, prefactor, a, b, c):
     return prefactor * (-5.0 * (10.0 + (a + b) * g) / (c * g**3)) * dg
 
 
-def viscosity_correction(nu, restitution: float, nu_c: float = 0.67):
+def viscosity_correction(nu, restitution: float, nu_c: float = 0.67, *, g=None):
     """J(e, nu) of the shear viscosity, footnote 2 of the letter. Dimensionless."""
     e = restitution
-    g = nu * radial_distribution(nu, nu_c)
+    g = nu * radial_distribution(nu, nu_c) if g is None else g
     num = (5.0 + 2.0 * (1.0 + e) * (3.0 * e - 1.0) * g) * (5.0 + 4.0 * (1.0 + e) * g)
     den = (24.0 - 6.0 * (1.0 - e) ** 2 - 5.0 * (1.0 - e**2)) * g**2
     return (1.0 + e) / 2.0 + np.pi / 32.0 * num / den
 
 
-def conductivity_correction(nu, restitution: float, nu_c: float = 0.67):
+def conductivity_correction(nu, restitution: float, nu_c: float = 0.67, *, g=None):
     """M(e, nu) of the conductivity (Garzo & Dufty 1999, c* = 0). Dimensionless."""
     e = restitution
-    g = nu * radial_distribution(nu, nu_c)
+    g = nu * radial_distribution(nu, nu_c) if g is None else g
     num = (5.0 + 3.0 * (1.0 + e) ** 2 * (2.0 * e - 1.0) * g) * (5.0 + 6.0 * (1.0 + e) * g)
     den = (1.0 + e) * (9.0 + 7.0 * e) * g**2
     return (1.0 + e) / 2.0 + np.pi / 16.0 * num / den
@@ -159,33 +159,33 @@ def conductivity_correction_derivative(nu, restitution: float, nu_c: float = 0.6
 # --- dimensionless factors ---------------------------------------------------
 
 
-def pressure_factor(nu, restitution: float, nu_c: float = 0.67):
+def pressure_factor(nu, restitution: float, nu_c: float = 0.67, *, g=None):
     """p / (rho_p T) = nu (1 + 2 (1+e) nu g0). Dimensionless."""
-    g = nu * radial_distribution(nu, nu_c)
+    g = nu * radial_distribution(nu, nu_c) if g is None else g
     return nu * (1.0 + 2.0 * (1.0 + restitution) * g)
 
 
-def shear_viscosity_factor(nu, restitution: float, nu_c: float = 0.67):
+def shear_viscosity_factor(nu, restitution: float, nu_c: float = 0.67, *, g=None):
     """eta / (rho_p d T^(1/2)) = 8 J nu G / (5 sqrt(pi)), Eq. 3 of the letter."""
-    g = nu * radial_distribution(nu, nu_c)
-    return 8.0 * viscosity_correction(nu, restitution, nu_c) * nu * g / (5.0 * SQRT_PI)
+    g = nu * radial_distribution(nu, nu_c) if g is None else g
+    return 8.0 * viscosity_correction(nu, restitution, nu_c, g=g) * nu * g / (5.0 * SQRT_PI)
 
 
-def bulk_viscosity_factor(nu, restitution: float, nu_c: float = 0.67):
+def bulk_viscosity_factor(nu, restitution: float, nu_c: float = 0.67, *, g=None):
     """lambda / (rho_p d T^(1/2)) = 4 (1+e) nu G / (3 sqrt(pi))."""
-    g = nu * radial_distribution(nu, nu_c)
+    g = nu * radial_distribution(nu, nu_c) if g is None else g
     return 4.0 * (1.0 + restitution) * nu * g / (3.0 * SQRT_PI)
 
 
-def conductivity_factor(nu, restitution: float, nu_c: float = 0.67):
+def conductivity_factor(nu, restitution: float, nu_c: float = 0.67, *, g=None):
     """kappa / (rho_p d T^(1/2)) = 4 M nu G / sqrt(pi)."""
-    g = nu * radial_distribution(nu, nu_c)
-    return 4.0 * conductivity_correction(nu, restitution, nu_c) * nu * g / SQRT_PI
+    g = nu * radial_distribution(nu, nu_c) if g is None else g
+    return 4.0 * conductivity_correction(nu, restitution, nu_c, g=g) * nu * g / SQRT_PI
 
 
-def dissipation_factor(nu, restitution: float, nu_c: float = 0.67):
+def dissipation_factor(nu, restitution: float, nu_c: float = 0.67, *, g=None):
     """Gamma d / (rho_p T^(3/2)) = 12 (1 - e^2) nu G / sqrt(pi)."""
-    g = nu * radial_distribution(nu, nu_c)
+    g = nu * radial_distribution(nu, nu_c) if g is None else g
     return 12.0 * (1.0 - restitution**2) * nu * g / SQRT_PI
 
 
@@ -369,4 +369,21 @@ def volume_fraction_slopes(nu, temperature, material: Material) -> dict[str, np.
                         * dissipation_factor_derivative(nu, e, nu_c)),
         "density_gradient": (m.density * m.diameter * temperature**1.5
                              * density_heat_flux_factor_derivative(nu, e, nu_c)),
+    }
+
+
+def kinetic_coefficients(nu, temperature, material: Material) -> dict[str, np.ndarray]:
+    """p [Pa], eta, lambda [Pa s], kappa [kg/(m s)] and Gamma [W/m^3] at once (g0
+    evaluated once; the same values as the functions above)."""
+    m = material
+    e, nu_c = m.restitution, m.nu_c
+    g = nu * radial_distribution(nu, nu_c)
+    transport = _transport_scale(temperature, m)
+    return {
+        "pressure": m.density * temperature * pressure_factor(nu, e, nu_c, g=g),
+        "shear_viscosity": transport * shear_viscosity_factor(nu, e, nu_c, g=g),
+        "bulk_viscosity": transport * bulk_viscosity_factor(nu, e, nu_c, g=g),
+        "conductivity": transport * conductivity_factor(nu, e, nu_c, g=g),
+        "dissipation": m.density * temperature**1.5 / m.diameter * dissipation_factor(
+            nu, e, nu_c, g=g),
     }
