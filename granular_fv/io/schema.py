@@ -9,14 +9,12 @@ by :mod:`granular_fv.io.case`.  :data:`LAYOUT`: the sections of a validated case
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from granular_fv.physics.material import Material
-from granular_fv.physics.orientation import OrientationParameters, check_orientation
+from granular_fv.physics.orientation import check_orientation
 from granular_fv.physics.tensors import ISOTROPIC, pack_orientation, unpack_orientation
 
 REQUIRED = dataclasses.MISSING
@@ -307,85 +305,3 @@ def orientation_components(value) -> np.ndarray:
         return ISOTROPIC.copy()
     arr = np.array(value, dtype=float)
     return pack_orientation(arr) if arr.shape == (3, 3) else arr
-
-
-@dataclass(frozen=True)
-class Case:
-    """A validated case: one frozen section object per section of the layout."""
-
-    case: CaseSection
-    material: MaterialSection
-    orientation: OrientationSection
-    temperature: TemperatureSection
-    flow: FlowSection
-    grid: GridSection
-    boundaries: Boundaries
-    gravity: GravitySection
-    run: RunSection
-    output: OutputSection
-    solver: SolverSection
-    source: str = "<case>"  # where the case came from, for messages
-
-    @property
-    def kind(self) -> str:
-        return self.case.kind
-
-    def boundary(self, side: str) -> BoundarySection:
-        """The conditions at the ``"bottom"`` (y = 0) or ``"top"`` (y = H) wall."""
-        if side not in BOUNDARY_SIDES:
-            raise ValueError(f"side must be one of {', '.join(BOUNDARY_SIDES)}, not {side!r}")
-        return getattr(self.boundaries, side)
-
-    def boundary_orientation(self, side: str) -> np.ndarray:
-        """A at a fixed-orientation wall (``side`` "bottom" or "top") as five components."""
-        return self.boundary(side).orientation_components()
-
-    def to_dict(self) -> dict[str, dict[str, Any]]:
-        """The validated case as plain data, defaults filled in: the sections and keys that
-        apply to its kind and, at each wall, to the wall's conditions."""
-        out = {}
-        for sname in LAYOUT:
-            names = applicable_keys(self.kind, sname)
-            if not names:
-                continue
-            if sname == "boundaries":
-                walls = {side: self.boundary(side) for side in BOUNDARY_SIDES}
-                out[sname] = {side: {k: v for k, v in dataclasses.asdict(w).items()
-                                     if k in names and w.applies(k)} for side, w in walls.items()}
-            else:
-                data = dataclasses.asdict(getattr(self, sname))
-                out[sname] = {k: data[k] for k in names}
-        return out
-
-    def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=1, sort_keys=False)
-
-    def replace(self, overrides: dict[str, Any]) -> Case:
-        """A new validated case with ``{"section.key": value}`` overrides."""
-        from granular_fv.io.case import replace_case  # validation lives there
-
-        return replace_case(self, overrides)
-
-    def material_model(self) -> Material:
-        m = self.material
-        return Material(m.density, m.diameter, m.restitution, m.aspect_ratio, m.alpha, m.nu_c)
-
-    def orientation_model(self) -> OrientationParameters:
-        o = self.orientation
-        return OrientationParameters(
-            phi=None if o.phi == "fit" else float(o.phi),
-            psi=None if o.psi == "fit" else float(o.psi),
-        )
-
-    def initial_orientation(self) -> np.ndarray:
-        """Initial A as five components."""
-        return orientation_components(self.orientation.initial)
-
-    def shear_rate(self) -> float:
-        """The imposed (homogeneous) or nominal (U/H, shear cell) shear rate [1/s]."""
-        if self.kind == "shear_cell":
-            return self.flow.wall_speed / self.grid.height
-        return self.flow.shear_rate
-
-    def __repr__(self) -> str:
-        return f"Case({self.kind!r} from {self.source})"
