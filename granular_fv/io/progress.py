@@ -9,11 +9,9 @@ import time as _time
 class Progress:
     """Print a progress line at most every ``interval`` seconds of wall time."""
 
-    def __init__(self, t_start: float, t_end: float, interval: float = 2.0, stream=None,
-                 label: str = ""):
+    def __init__(self, t_start: float, t_end: float, interval: float = 2.0, stream=None):
         self.t_start, self.t_end, self.interval = t_start, t_end, interval
         self.stream = sys.stderr if stream is None else stream
-        self.label = label
         self.wall0 = _time.perf_counter()
         self.last = -float("inf")
 
@@ -31,6 +29,6 @@ class Progress:
         self.last = wall
         done = (t - self.t_start) / max(self.t_end - self.t_start, 1e-300)
         eta = wall * (1 - done) / done if done > 0 else float("inf")
-        print(f"{self.label}step {step:6d}  t = {t:.6e} s  dt = {dt:.3e} s  residual = "
+        print(f"step {step:6d}  t = {t:.6e} s  dt = {dt:.3e} s  residual = "
               f"{residual:.2e}  wall = {wall:7.2f} s  ETA = {eta:7.1f} s {note}",
               file=self.stream, flush=True)

@@ -156,7 +156,6 @@ class GridSection:
     ny: int = key(200, low=1, doc="cells across the gap (y)")
     nx: int = key(1, low=1, doc="cells along the flow (x), 1 for 1D")
     height: float = key(0.02, low=0.0, low_open=True, unit="m", doc="gap H")
-    length: float = key(0.02, low=0.0, low_open=True, unit="m", doc="periodic length (2D)")
 
 
 @dataclass(frozen=True)

@@ -111,7 +111,6 @@ class SnapshotWriter:
                 ds = g.create_dataset(axis, data=np.asarray(grid[axis], float))
                 ds.attrs.update(units="m", long_name=f"cell-centre {axis}")
                 shape += (len(grid[axis]),)
-        self.field_shape = shape
         for name, units in (("time", "s"), ("step", "1"), ("dt_next", "s")):
             dtype = "i8" if name == "step" else "f8"
             ds = f.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(256,))

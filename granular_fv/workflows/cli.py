@@ -1,6 +1,7 @@
 """Command line: ``granular-fv run | info | plot | study | fit | keys``.
 
-Exit codes: 0 success, 2 invalid input, 3 the solution diverged.
+Exit codes: 0 success, 1 a study lost points (a worker died before recording them; rerun
+the study to complete them), 2 invalid input, 3 the solution diverged.
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ def _cmd_run(args) -> int:
     if args.restart and args.output and args.output != args.restart:
         raise InputError("-o and --restart name different files; a restart appends to its file")
     result = run(case, output, overwrite=args.overwrite, restart=bool(args.restart))
+    cut = f" ({result.rejected} cut and retried)" if result.rejected else ""
     print(f"{result.path}: {result.status} at t = {result.time:.6g} s after {result.steps} "
-          f"steps")
+          f"steps{cut}")
     keys = ("Tstar", "S", "theta", "tau_over_p", "viscosity_star")
     print("  " + "  ".join(f"{k} = {result.final[k]:.6g}" for k in keys if k in result.final))
     return 0

@@ -30,6 +30,7 @@ class RunResult:
     steps: int  # steps (snapshots for homogeneous transient runs)
     final: dict = field(default_factory=dict)  # scalar diagnostics of the final state
     sweeps: int = 0  # nonlinear sweeps of all steps, accepted and cut (engine cases)
+    rejected: int = 0  # steps cut (retried with half the step)
 
 
 def default_output(case: Case) -> Path:
@@ -110,4 +111,4 @@ def run(case: Case, output=None, *, overwrite: bool = False, restart: bool = Fal
     with writer:
         status = sim.run(write_initial=not restart)
         final = problem.final_scalars(sim)
-    return RunResult(path, status, sim.time, sim.step, final, sim.sweeps)
+    return RunResult(path, status, sim.time, sim.step, final, sim.sweeps, sim.rejected)
