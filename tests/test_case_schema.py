@@ -42,7 +42,7 @@ EXPECTED_KEYS = {
         "orientation": {"phi", "psi", "initial", "diffusivity"},
         "temperature": {"mode", "tstar", "initial_tstar", "density_gradient_flux"},
         "flow": {"nu", "wall_speed", "initial_perturbation"},
-        "grid": {"ny", "nx", "height", "length"},
+        "grid": {"ny", "nx", "height"},
         "boundaries": {"type", "specularity", "temperature", "wall_temperature",
                        "wall_restitution", "orientation", "wall_orientation"},
         "gravity": {"magnitude", "incline_deg"},

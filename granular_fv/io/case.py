@@ -80,6 +80,8 @@ def case_from_json(text: str, source: str) -> Case:
         raw = json.loads(text)
     except json.JSONDecodeError as err:
         raise CaseError(f"{source}: the stored case is not valid JSON: {err}") from None
+    if isinstance(raw, dict) and isinstance(raw.get("grid"), dict):
+        raw["grid"].pop("length", None)  # stored by older files, never used by a 1D case
     return _build(_Input.read(raw, source, written=False))
 
 
