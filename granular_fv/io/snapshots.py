@@ -1,4 +1,4 @@
-"""HDF5 snapshot files (SPEC section 5) and their loader.
+"""HDF5 snapshot files (layout in docs/user_guide.md, "Output files") and their loader.
 
 Layout::
 
