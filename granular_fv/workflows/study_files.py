@@ -1,0 +1,326 @@
+"""The study file: parsing, axes, expansion into points, validation of points.
+
+A study file (TOML, format in docs/studies.md) names a base case and the case
+keys to vary.  Every point is the base case with ``{"section.key": value}``
+overrides applied through :meth:`granular_fv.io.case.Case.replace`, so a point is
+validated exactly like a case file with ``--set``.  Nothing here runs a case
+(that is :mod:`granular_fv.workflows.study_execution`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+import itertools
+import logging
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from granular_fv.io.case import SECTIONS, Case, CaseError, load_case, read_toml
+
+# Messages keep the name of the public module granular_fv.workflows.study.
+log = logging.getLogger("granular_fv.workflows.study")
+
+#: Outputs that come from the run itself rather than from RunResult.final.
+RUN_OUTPUTS = ("status", "steady", "time", "steps")
+#: Statuses of a run that reached a steady state.
+STEADY_STATUSES = ("steady", "steady_solve")
+#: Statuses of a point that did not produce a result.
+FAILED_STATUSES = ("invalid", "diverged", "failed")
+DEFAULT_OUTPUTS = ("status", "steady", "Tstar", "S", "theta", "tau_over_p", "viscosity_star")
+_STUDY_KEYS = ("base", "title", "outputs", "zip", "workers", "invalid", "progress",
+               "retry_failed")
+
+
+# --- the study file ---------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Point:
+    """One point of a study: its index, the varied values and its validated case."""
+
+    index: int  # position in the study, 0-based
+    values: dict  # {"section.key": value} of the varied keys
+    case: Case | None  # validated case, None when invalid
+    error: str = ""  # validation message when the case is invalid
+
+    @property
+    def name(self) -> str:
+        """Deterministic file stem: index and values."""
+        parts = [f"{k.split('.')[-1]}={_format_value(v)}" for k, v in self.values.items()]
+        stem = f"{self.index:05d}_" + "_".join(parts)
+        stem = re.sub(r"[^A-Za-z0-9_.=+-]", "-", stem)
+        if len(stem) > 120:
+            digest = hashlib.sha1(stem.encode()).hexdigest()[:10]
+            stem = stem[:100] + "_" + digest
+        return stem
+
+    @property
+    def fingerprint(self) -> str:
+        """Hash of the full validated case (what the point computes)."""
+        text = self.case.to_json() if self.case is not None else self.error
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Study:
+    """A validated study: base case, axes and options."""
+
+    source: str  # the study file (for messages)
+    base: Case  # the base case with the [set] overrides applied
+    axes: tuple  # ((key, values), ...) in file order
+    zip_groups: tuple  # (("key", "key"), ...) keys that advance together
+    outputs: tuple  # table columns taken from each run
+    points: tuple = field(repr=False)  # every Point, in order
+    title: str = ""  # free text
+    workers: int | None = None  # default local processes
+    invalid: str = "error"  # "error": refuse the study; "record": record invalid points
+    progress: float = 2.0  # wall seconds between progress lines (0: off)
+    retry_failed: bool = False  # re-run failed points on a re-run
+
+    @property
+    def varied(self) -> list[str]:
+        return [k for k, _ in self.axes]
+
+    def __repr__(self) -> str:
+        return f"Study({self.source}: {len(self.points)} points over {', '.join(self.varied)})"
+
+
+def _format_value(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def _clean_number(v):
+    """Round generated floats to 12 significant digits (0.30000000000000004 -> 0.3)."""
+    if isinstance(v, (float, np.floating)):
+        return float(f"{float(v):.12g}")
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def _did_you_mean(word: str, choices, shown: str) -> str:
+    """`` (did you mean X?)`` for the closest of ``choices``, X = ``shown.format(it)``."""
+    close = difflib.get_close_matches(word, choices, n=1)
+    return f" (did you mean {shown.format(close[0])}?)" if close else ""
+
+
+def _check_key_name(source: str, name: str, where: str) -> None:
+    """``section.key`` must name a case key (any case kind)."""
+    if not isinstance(name, str) or name.count(".") != 1:
+        raise CaseError(f"{source}: {where}{name!r}: expected a case key section.key")
+    section, k = name.split(".")
+    if section not in SECTIONS:
+        hint = _did_you_mean(section, SECTIONS, "[{}]")
+        raise CaseError(f"{source}: {where}{name}: unknown section [{section}]{hint}; "
+                        f"allowed: {', '.join(SECTIONS)}")
+    fields = [f.name for f in dataclasses.fields(SECTIONS[section])]
+    if k not in fields:
+        hint = _did_you_mean(k, fields, section + ".{}")
+        raise CaseError(f"{source}: {where}{name}: unknown key{hint}; allowed in "
+                        f"[{section}]: {', '.join(fields)}")
+
+
+def axis_values(source: str, name: str, spec) -> list:
+    """Values of one varied key: a list, or a range table {start, stop, num, spacing}.
+
+    Ranges include both ends; ``spacing`` is "linear" (default) or "log".
+    Integer ends with integral values give integers (e.g. grid.ny).
+    """
+    where = f"{source}: vary.{name}"
+    if isinstance(spec, list):
+        if not spec:
+            raise CaseError(f"{where} = []: needs at least one value")
+        return [_clean_number(v) for v in spec]
+    if not isinstance(spec, dict):
+        return [_clean_number(spec)]
+    unknown = set(spec) - {"start", "stop", "num", "spacing"}
+    if unknown:
+        raise CaseError(f"{where}: unknown range key {sorted(unknown)[0]!r}; a range has "
+                        f"start, stop, num and spacing (\"linear\" or \"log\")")
+    missing = [k for k in ("start", "stop", "num") if k not in spec]
+    if missing:
+        raise CaseError(f"{where}: range needs {missing[0]} (start, stop, num)")
+    start, stop, num = spec["start"], spec["stop"], spec["num"]
+    spacing = spec.get("spacing", "linear")
+    for k, v in (("start", start), ("stop", stop)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise CaseError(f"{where}.{k} = {v!r}: must be a finite number")
+    if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+        raise CaseError(f"{where}.num = {num!r}: must be a whole number in [1, inf)")
+    if spacing == "linear":
+        values = np.linspace(start, stop, num)
+    elif spacing == "log":
+        if start <= 0 or stop <= 0:
+            raise CaseError(f"{where}: spacing = \"log\" needs start and stop in (0, inf), "
+                            f"got {start!r}, {stop!r}")
+        values = np.geomspace(start, stop, num)
+    else:
+        raise CaseError(f"{where}.spacing = {spacing!r}: must be one of 'linear', 'log'")
+    if isinstance(start, int) and isinstance(stop, int) and np.allclose(values,
+                                                                        np.round(values)):
+        return [int(round(v)) for v in values]
+    return [_clean_number(v) for v in values]
+
+
+def expand_points(source: str, axes, zip_groups) -> list[dict]:
+    """All points: product over axes, except zipped keys which advance together.
+
+    A zip group takes the place of its first key in the product order.
+    """
+    names = [k for k, _ in axes]
+    values = dict(axes)
+    grouped = {}
+    for group in zip_groups:
+        lengths = {k: len(values[k]) for k in group}
+        if len(set(lengths.values())) != 1:
+            detail = ", ".join(f"{k} has {n}" for k, n in lengths.items())
+            raise CaseError(f"{source}: study.zip {list(group)}: zipped keys need the same "
+                            f"number of values ({detail})")
+        for k in group:
+            grouped[k] = group
+    factors, seen = [], set()
+    for k in names:
+        group = grouped.get(k, (k,))
+        if group in seen:
+            continue
+        seen.add(group)
+        combos = zip(*(values[g] for g in group), strict=True)
+        factors.append([dict(zip(group, combo, strict=True)) for combo in combos])
+    points = []
+    for combo in itertools.product(*factors):
+        merged = {}
+        for part in combo:
+            merged.update(part)
+        points.append({k: merged[k] for k in names})
+    return points
+
+
+def parse_study(raw: dict, source: str) -> dict:
+    """Check the structure of study data (no case loaded): axes, zips, options."""
+    if not isinstance(raw, dict):
+        raise CaseError(f"{source}: a study must be a table")
+    unknown = set(raw) - {"study", "set", "vary"}
+    if unknown:
+        raise CaseError(f"{source}: unknown section [{sorted(unknown)[0]}]; a study has "
+                        f"[study], [set] and [vary]")
+    head = raw.get("study", {})
+    bad = set(head) - set(_STUDY_KEYS)
+    if bad:
+        name = sorted(bad)[0]
+        hint = _did_you_mean(name, _STUDY_KEYS, "study.{}")
+        raise CaseError(f"{source}: unknown key study.{name}{hint}; allowed in [study]: "
+                        f"{', '.join(_STUDY_KEYS)}")
+    if "base" not in head or not isinstance(head["base"], str):
+        raise CaseError(f"{source}: key study.base is required: the base case file, relative "
+                        f"to the study file")
+    overrides = raw.get("set", {})
+    for name in overrides:
+        _check_key_name(source, name, "key set.")
+    vary = raw.get("vary", {})
+    if not vary:
+        raise CaseError(f"{source}: [vary] is empty; name at least one case key to vary")
+    axes = []
+    for name, spec in vary.items():
+        _check_key_name(source, name, "key vary.")
+        if name in overrides:
+            raise CaseError(f"{source}: key {name} is both in [set] and in [vary]")
+        axes.append((name, axis_values(source, name, spec)))
+    zip_groups = head.get("zip", [])
+    if zip_groups and isinstance(zip_groups[0], str):
+        zip_groups = [zip_groups]
+    groups, used = [], set()
+    for group in zip_groups:
+        if not isinstance(group, list) or len(group) < 2:
+            raise CaseError(f"{source}: study.zip = {zip_groups!r}: expected lists of two or "
+                            f"more varied keys")
+        for k in group:
+            if k not in vary:
+                raise CaseError(f"{source}: study.zip names {k!r}, which is not in [vary]")
+            if k in used:
+                raise CaseError(f"{source}: study.zip names {k!r} twice")
+            used.add(k)
+        groups.append(tuple(group))
+    outputs = head.get("outputs", list(DEFAULT_OUTPUTS))
+    if not isinstance(outputs, list) or not all(isinstance(o, str) for o in outputs):
+        raise CaseError(f"{source}: key study.outputs = {outputs!r}: expected a list of names")
+    invalid = head.get("invalid", "error")
+    if invalid not in ("error", "record"):
+        raise CaseError(f"{source}: key study.invalid = {invalid!r}: must be one of 'error', "
+                        f"'record'")
+    workers = head.get("workers")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise CaseError(f"{source}: key study.workers = {workers!r}: must be a whole number "
+                        f"in [1, inf)")
+    progress = head.get("progress", 2.0)
+    if isinstance(progress, bool) or not isinstance(progress, (int, float)) or progress < 0:
+        raise CaseError(f"{source}: key study.progress = {progress!r}: must be in [0, inf)")
+    return dict(base=head["base"], title=str(head.get("title", "")), overrides=overrides,
+                axes=tuple(axes), zip_groups=tuple(groups), outputs=tuple(outputs),
+                invalid=invalid, workers=workers, progress=float(progress),
+                retry_failed=bool(head.get("retry_failed", False)),
+                points=expand_points(source, axes, groups))
+
+
+def load_study(study, base_dir=None) -> Study:
+    """A validated :class:`Study` from a file path, raw TOML data or a Study.
+
+    Every point's case is built with ``Case.replace`` and validated here,
+    before anything runs.  An invalid point raises :class:`CaseError` naming
+    the study file, the point, the key, its value and the allowed range,
+    unless the study says ``invalid = "record"``.
+    """
+    if isinstance(study, Study):
+        return study
+    if isinstance(study, dict):
+        raw, source = study, "<study>"
+        base_dir = Path(base_dir) if base_dir is not None else Path.cwd()
+    else:
+        path = Path(study)
+        raw = read_toml(path, "study")
+        source = str(path)
+        base_dir = Path(base_dir) if base_dir is not None else path.parent
+    spec = parse_study(raw, source)
+    base_path = base_dir / spec["base"]
+    try:
+        base = load_case(base_path, spec["overrides"])
+    except CaseError as err:
+        raise CaseError(f"{source}: base case {spec['base']} with [set]: {err}") from None
+    points = []
+    for index, values in enumerate(spec["points"]):
+        try:
+            case = base.replace(values)
+        except CaseError as err:
+            shown = ", ".join(f"{k} = {v!r}" for k, v in values.items())
+            message = f"{source}: point {index} ({shown}): {err}"
+            if spec["invalid"] == "error":
+                raise CaseError(message) from None
+            points.append(Point(index, values, None, message))
+            continue
+        case = dataclasses.replace(case, source=f"{source} point {index}")
+        points.append(Point(index, values, case))
+    known = _known_outputs()
+    for name in spec["outputs"]:
+        if name not in known:
+            hint = _did_you_mean(name, known, "{!r}")
+            log.warning("%s: output %r is not a standard output%s; it is NaN where a run "
+                        "does not report it", source, name, hint)
+    return Study(source=source, base=base, axes=spec["axes"], zip_groups=spec["zip_groups"],
+                 outputs=spec["outputs"], points=tuple(points), title=spec["title"],
+                 workers=spec["workers"], invalid=spec["invalid"], progress=spec["progress"],
+                 retry_failed=spec["retry_failed"])
+
+
+def _known_outputs() -> list[str]:
+    from granular_fv.io.snapshots import DERIVED_FIELDS, STATE_FIELDS, WALL_FIELDS, WALLS
+
+    return (list(RUN_OUTPUTS) + [f.name for f in STATE_FIELDS + DERIVED_FIELDS]
+            + [f"wall_{f.name}_{side}" for f in WALL_FIELDS for side in WALLS])
