@@ -1,0 +1,86 @@
+"""Measurement tables for the calibration: reading and checking the CSV.
+
+Columns and ranges are described in docs/studies.md (Calibration); the fit
+itself is in :mod:`granular_fv.workflows.fit_estimation`.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import pandas as pd
+
+from granular_fv.errors import InputError
+
+REQUIRED_COLUMNS = ("nu", "r_g", "Tstar", "S", "theta")
+STRESS_COLUMNS = ("viscosity_star", "tau_star")
+OPTIONAL_COLUMNS = ("e_n", "S_err", "theta_err", *STRESS_COLUMNS, "stress_err")
+
+
+def _check_row(name: str, value: float, nu_c: float) -> str | None:
+    """Why a value is invalid for column ``name``, or None."""
+    if not math.isfinite(value):
+        return "must be a finite number"
+    checks = {
+        "nu": (0.0 < value < nu_c, f"must be in (0, nu_c = {nu_c:g})"),
+        "r_g": (abs(value) < 1.0, "must be in (-1, 1)"),
+        "Tstar": (value > 0.0, "must be in (0, inf)"),
+        "S": (0.0 <= value <= 1.0, "must be in [0, 1]"),
+        "theta": (-90.0 < value <= 90.0, "must be in (-90, 90] degrees"),
+        "e_n": (0.0 < value <= 1.0, "must be in (0, 1]"),
+    }
+    ok, why = checks.get(name, (value > 0.0, "must be in (0, inf)"))
+    return None if ok else why
+
+
+def read_measurements(path, nu_c: float = 0.67) -> pd.DataFrame:
+    """Read and check a measurement CSV; InputError names each bad row and column.
+
+    Required columns: nu, r_g, Tstar, S, theta [deg]; optional e_n,
+    viscosity_star (tau/(rho_p d T^(1/2) gamma_dot)) or tau_star
+    (tau/(rho_p d^2 gamma_dot^2)), and standard deviations S_err, theta_err
+    [deg], stress_err (relative).  Other columns are kept and ignored.
+    Rows are numbered from 1 (the first data row, line 2 of the file).
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            header = [h.strip() for h in (reader.fieldnames or [])]
+            rows = [{(k or "").strip(): v for k, v in r.items()} for r in reader]
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such data file") from None
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing:
+        raise InputError(f"{path}: missing column {missing[0]!r} (required: "
+                         f"{', '.join(REQUIRED_COLUMNS)}; found: {', '.join(header) or 'none'})")
+    if not rows:
+        raise InputError(f"{path}: no data rows")
+    checked = [c for c in (*REQUIRED_COLUMNS, *OPTIONAL_COLUMNS) if c in header]
+    problems, data = [], {c: [] for c in checked}
+    for number, row in enumerate(rows, start=1):
+        for column in checked:
+            text = row.get(column)
+            text = "" if text is None else text.strip()
+            where = f"{path}: row {number} (line {number + 1}), column {column}"
+            if text == "":
+                problems.append(f"{where}: missing value")
+                data[column].append(math.nan)
+                continue
+            try:
+                value = float(text)
+            except ValueError:
+                problems.append(f"{where} = {text!r}: not a number")
+                data[column].append(math.nan)
+                continue
+            why = _check_row(column, value, nu_c)
+            if why:
+                problems.append(f"{where} = {text}: {why}")
+            data[column].append(value)
+    if problems:
+        more = f"\n  ... and {len(problems) - 20} more" if len(problems) > 20 else ""
+        raise InputError(f"{len(problems)} invalid value(s) in {path}:\n  "
+                         + "\n  ".join(problems[:20]) + more)
+    return pd.DataFrame(data)

@@ -1,0 +1,101 @@
+"""The model the calibration fits: steady Eq. 10 with prescribed T*, and Eq. 11.
+
+In homogeneous simple shear the steady A of Eq. 10 depends on phi and on
+``psi T*^(1/2)`` only, so units drop out: the solve uses d = 1, gamma_dot = 1,
+T = T* (docs/physics.md, sections 3 and 6).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granular_fv.physics import closures
+from granular_fv.physics.invariants import orientation_admissible
+from granular_fv.physics.material import Material
+from granular_fv.physics.orientation import (
+    OrientationParameters,
+    alignment,
+    orientation_rate,
+    orientation_rate_jacobian,
+)
+from granular_fv.physics.stress import simple_shear_stress
+from granular_fv.physics.tensors import simple_shear_gradient, unpack_orientation
+from granular_fv.problems.homogeneous_shear import HomogeneousShear
+
+
+def steady_orientation(phi, psi, tstar, tol: float = 1e-13, max_iter: int = 50) -> np.ndarray:
+    """Steady A of Eq. 10 in homogeneous simple shear with prescribed T*, row by row.
+
+    ``phi``, ``psi`` (dimensionless) and ``tstar`` = T/(d gamma_dot)^2 are
+    arrays (n,); returns A as five components (n, 5).  Batched Newton on
+    (A_xx, A_yy, A_xy) (A_xz = A_yz = 0 in simple shear) from the isotropic
+    state, with the exact Jacobian of Eq. 10
+    (:func:`granular_fv.physics.orientation.orientation_rate_jacobian`); rows
+    that do not converge to an admissible A
+    (:func:`granular_fv.physics.invariants.orientation_admissible`) are solved by
+    :meth:`granular_fv.problems.homogeneous_shear.HomogeneousShear.steady_state`.
+    """
+    phi, psi, tstar = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in
+                                            (phi, psi, tstar)))
+    phi, psi, tstar = phi.ravel(), psi.ravel(), tstar.ravel()
+    n = phi.size
+    l = simple_shear_gradient(1.0)
+    # A is affine in the unknowns x: A(x) = A(0) + sum_k x_k E_k
+    directions = unpack_orientation(np.eye(5)[:3]) - unpack_orientation(np.zeros(5))
+    rows, cols = (0, 1, 0), (0, 1, 1)  # the equations: (A_xx, A_yy, A_xy) of DA/Dt
+
+    def orientation_of(x):
+        a5 = np.zeros((n, 5))
+        a5[:, :3] = x
+        return unpack_orientation(a5)
+
+    def rate(x):
+        da = orientation_rate(orientation_of(x), l, tstar, 1.0, phi[:, None, None], psi)
+        return da[:, rows, cols]
+
+    x = np.tile([1 / 3, 1 / 3, 0.0], (n, 1))
+    converged = np.zeros(n, bool)
+    for _ in range(max_iter):
+        f = rate(x)
+        jac = orientation_rate_jacobian(orientation_of(x), l, tstar, 1.0, phi, psi,
+                                        directions)[:, :, rows, cols].swapaxes(1, 2)
+        try:
+            step = np.linalg.solve(jac, -f[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            break
+        x = x + step
+        converged = np.max(np.abs(step), axis=1) < tol * 10 + 1e-15
+        if np.all(np.max(np.abs(rate(x)), axis=1) < tol) or np.all(converged):
+            break
+    a5 = np.zeros((n, 5))
+    a5[:, :3] = x
+    resid = np.max(np.abs(rate(x)), axis=1)
+    bad = ~((resid < 1e-10) & orientation_admissible(unpack_orientation(a5)))
+    for i in np.flatnonzero(bad):
+        problem = HomogeneousShear(Material(1.0, 1.0), OrientationParameters(phi[i], psi[i]),
+                                   0.5, 1.0, "prescribed", float(tstar[i]))
+        a5[i] = problem.steady_state()[1]
+    return a5
+
+
+def predicted_alignment(phi, psi, tstar) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(S, theta [deg], A5) of the steady Eq. 10 for each row."""
+    a5 = steady_orientation(phi, psi, tstar)
+    s, _, theta = alignment(unpack_orientation(a5))
+    return s, theta, a5
+
+
+def dimensionless_viscosity(nu, restitution, nu_c, a5, alpha) -> np.ndarray:
+    """tau/(rho_p d T^(1/2) gamma_dot) of Eq. 11 with eta of Eq. 3 (closures).
+
+    eta/(rho_p d T^(1/2)) is :func:`granular_fv.physics.closures.shear_viscosity_factor`
+    and tau of Eq. 11 :func:`granular_fv.physics.stress.simple_shear_stress`.
+    """
+    eta = closures.shear_viscosity_factor(np.asarray(nu, dtype=float),
+                                          np.asarray(restitution, dtype=float), nu_c)
+    return simple_shear_stress(eta, 1.0, unpack_orientation(a5), alpha)
+
+
+def wrap_degrees(d):
+    """Angle difference in (-90, 90] degrees (a director has no sign)."""
+    return (np.asarray(d) + 90.0) % 180.0 - 90.0
