@@ -1,4 +1,4 @@
-"""Optional model extensions (SPEC 3.1, 3.3): orientational diffusion and the grad-nu heat flux.
+"""Optional extensions (docs/physics.md section 2): orientational diffusion, the grad-nu heat flux.
 
 Their manufactured-solution orders are in tests/test_engine_mms.py; here are exact
 solutions, limits and the case-file interface.
