@@ -48,12 +48,12 @@ def add_energy(engine, system, it) -> None:
     nu_f, temp_f = it.face[NU], it.face[TEMP]
     system.transient[TEMP] = 1.5 * rho * nu
     system.transported(TEMP, 1.5 * it.mass_flux, 1.5 * it.mass_flux_divergence)
-    kappa_f = closures.conductivity(nu_f, temp_f, m)
+    fc = it.face_closures
+    kappa_f = fc["conductivity"]
     system.diffusion[TEMP, TEMP] += kappa_f
     # Newton in T and nu of the conductive flux -kappa dT/dy
     dtemp_f = g.face_difference(temp)
-    face_slopes = closures.volume_fraction_slopes(nu_f, temp_f, m)
-    dkappa = {NU: face_slopes["conductivity"],
+    dkappa = {NU: fc["d_conductivity"],
               TEMP: kappa_f / (2.0 * temp_f)}  # kappa scales with T^(1/2)
     for col in (NU, TEMP):
         system.flux_coupling(TEMP, col, -dkappa[col] * dtemp_f, q0)
@@ -61,7 +61,8 @@ def add_energy(engine, system, it) -> None:
         mu = closures.density_gradient_heat_coefficient(nu_f, temp_f, m)
         system.diffusion[TEMP, NU] += mu
         dnu_f = g.face_difference(nu)
-        dmu = {NU: face_slopes["density_gradient"], TEMP: 1.5 * mu / temp_f}
+        dmu = {NU: closures.volume_fraction_slopes(nu_f, temp_f, m)["density_gradient"],
+               TEMP: 1.5 * mu / temp_f}
         for col in (NU, TEMP):
             system.flux_coupling(TEMP, col, -dmu[col] * dnu_f, q0)
     working_slopes = _add_working_and_dissipation(engine, system, it)
@@ -89,9 +90,8 @@ def _add_working_and_dissipation(engine, system, it):
     nu, temp = q0[NU], q0[TEMP]
     a_cell = unpack_orientation(q0[A_ROWS].T)
     d_cell = 0.5 * (it.grad + np.swapaxes(it.grad, -1, -2))
-    p, eta, lam = (closures.pressure(nu, temp, m), closures.shear_viscosity(nu, temp, m),
-                   closures.bulk_viscosity(nu, temp, m))
-    slopes = closures.volume_fraction_slopes(nu, temp, m)
+    cc = it.cell_closures
+    p, eta, lam = cc["pressure"], cc["shear_viscosity"], cc["bulk_viscosity"]
     d_units = _unit_deformations()
     zero, one = np.zeros_like(nu), np.ones_like(nu)
     # states: q0; unit p, eta, lambda (the basis of sigma at D); viscous parts at D_k;
@@ -107,7 +107,7 @@ def _add_working_and_dissipation(engine, system, it):
                    np.array([lam, zero, zero, one, lam, lam] + [lam] * n_a), m.alpha)
     production = stress_working(sigma[0], d_cell)
     w_p, w_eta, w_lam = (stress_working(sigma[k], d_cell) for k in (1, 2, 3))
-    dissipation = closures.collisional_dissipation(nu, temp, m)
+    dissipation = cc["dissipation"]
     # Newton in T: the pressure working -p tr D is linear in T, the viscous
     # working scales with T^(1/2) and Gamma with T^(3/2)
     pressure_working = p * w_p
@@ -116,8 +116,8 @@ def _add_working_and_dissipation(engine, system, it):
     system.source_matrix[TEMP, TEMP] += (pressure_working + 0.5 * viscous_working
                                          - 1.5 * dissipation) / temp
     # Newton in nu of the local energy sources (g0 is steep in dense flow)
-    net_slope = (slopes["pressure"] * w_p + slopes["shear_viscosity"] * w_eta
-                 + slopes["bulk_viscosity"] * w_lam - slopes["dissipation"])
+    net_slope = (cc["d_pressure"] * w_p + cc["d_shear_viscosity"] * w_eta
+                 + cc["d_bulk_viscosity"] * w_lam - cc["d_dissipation"])
     system.local_coupling(TEMP, NU, net_slope, q0)
     # Newton in A (exact: -sigma:D is affine in A)
     slope_a = stress_working(sigma[6:], d_cell) - production

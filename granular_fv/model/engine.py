@@ -217,11 +217,16 @@ class Engine:
         slip = wall_batch.slip_face_velocity  # d v_w / d q at Johnson-Jackson walls
         self.reconstruction.slip_slopes = np.nan_to_num((slip[:, 1:] - slip[:, :1]).T / steps)
         qf = self.reconstruction.face_state(q0, slip=wall.slip_face_velocity)
+        face_closures = closures.kinetic_coefficients(qf[NU], qf[TEMP], m, slopes=True)
         it = Iterate(q0=q0, old=self.q.old.value, dt=dt, t_new=t_new, face=qf,
-                     viscous=self.viscous.coefficients(qf[NU], qf[TEMP], qf[A_ROWS]),
+                     viscous=self.viscous.combine(face_closures["shear_viscosity"],
+                                                  face_closures["bulk_viscosity"], qf[A_ROWS]),
                      grad=self.reconstruction.velocity_gradient(q0, qf),
-                     psi=self.orientation.relaxation(q0[NU], m.aspect_ratio), wall=wall,
-                     wall_batch=wall_batch, wall_states=batch, wall_steps=steps)
+                     psi=self.orientation.relaxation(q0[NU], m.aspect_ratio),
+                     cell_closures=closures.kinetic_coefficients(q0[NU], q0[TEMP], m,
+                                                                 slopes=True),
+                     face_closures=face_closures, wall=wall, wall_batch=wall_batch,
+                     wall_states=batch, wall_steps=steps)
         system = LinearSystem(self.geometry, NF)
         for law in LAWS:
             law(self, system, it)

@@ -26,6 +26,8 @@ class Iterate:
     viscous: np.ndarray  # K at the faces (2, 2, faces), Eq. 4
     grad: np.ndarray  # L at the cells (n, 3, 3)
     psi: np.ndarray  # relaxation parameter psi(nu) of Eq. 10 at the cells
+    cell_closures: dict  # closures.kinetic_coefficients with slopes at the cells
+    face_closures: dict  # the same at the faces
     wall: WallClosures  # the wall closures at q0, per side (2, ...)
     wall_batch: WallClosures  # the same for the batch of perturbed wall-cell states
     wall_states: np.ndarray  # that batch (NF, 2, 1 + k)

@@ -21,7 +21,6 @@ from __future__ import annotations
 import numpy as np
 
 from granular_fv.numerics.fields import DPDY, NU, TEMP, VY
-from granular_fv.physics import closures
 
 
 def add_mass(engine, system, it) -> None:
@@ -34,9 +33,9 @@ def add_mass(engine, system, it) -> None:
     system.convection[NU, NU] += vy_f * interior
     system.convection[NU, VY] += nu_f * interior
     system.source[NU] += g.divergence(nu_f * vy_f * interior)
-    pf = closures.pressure_factor(nu, m.restitution, m.nu_c)
-    dpf = closures.pressure_factor_derivative(nu, m.restitution, m.nu_c)
-    p = rho * temp * pf
+    cc = it.cell_closures
+    p = cc["pressure"]
+    pf, dpf = p / (rho * temp), cc["d_pressure"] / (rho * temp)
     p_nu_f = g.face_average(rho * temp * dpf)
     c_temp_f = g.face_average(rho * pf)
     # pressure smoothing (Rhie & Chow 1983): F = -D [dp/dy|compact - mean of the

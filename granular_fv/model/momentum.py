@@ -43,7 +43,7 @@ def add_momentum(engine, system, it) -> None:
     # and on the walls (where the face state is the wall cell's)
     dv_f = np.array([g.face_difference(q0[row]) for row in VELOCITY_ROWS])
     wall_dv = engine.reconstruction.wall_gradients(q0, it.face)
-    cols, dk = engine.viscous.derivatives(it.face, k_face)  # dk (cols, 2, 2, faces)
+    cols, dk = engine.viscous.derivatives(it.face, k_face, it.face_closures)  # (cols,2,2,f)
     dsigma = -np.einsum("cikf,kf->icf", dk, dv_f) * g.interior  # (2, cols, faces)
     system.convection[VELOCITIES, cols] += dsigma
     system.source[VELOCITIES] += g.divergence(np.einsum("icf,cf->if", dsigma,

@@ -51,25 +51,24 @@ class ViscousFlux:
         m = self.material
         eta = closures.shear_viscosity(nu, temperature, m)
         lam = closures.bulk_viscosity(nu, temperature, m)
-        return self._combine(eta, lam, a5)
+        return self.combine(eta, lam, a5)
 
-    def _combine(self, eta, lam, a5):
+    def combine(self, eta, lam, a5):
         """eta (B_0 + sum_j A_j B_j) + lambda B_lambda (2, 2, ...)."""
         shape = np.einsum("jik,j...->ik...", self.bj, np.asarray(a5, float))
         shape += self.b0.reshape(self.b0.shape + (1,) * (shape.ndim - 2))
         return eta * shape + lam * np.multiply.outer(self.blam, np.ones(np.shape(eta)))
 
-    def derivatives(self, qf, k_face):
+    def derivatives(self, qf, k_face, face_closures):
         """The columns (nu, T, the five A components) and dK/d q_col (cols, 2, 2, faces)
-        at the face states qf.
+        at the face states qf (``face_closures``: kinetic_coefficients with slopes there).
 
         Exact: K is affine in A, scales with T^(1/2), and its nu-derivative is that of
-        eta and lambda (:func:`~granular_fv.physics.closures.volume_fraction_slopes`).
+        eta and lambda (:func:`~granular_fv.physics.closures.kinetic_coefficients`).
         """
-        nu, temp, a5 = qf[NU], qf[TEMP], qf[A_ROWS]
-        m = self.material
-        eta = closures.shear_viscosity(nu, temp, m)
-        slopes = closures.volume_fraction_slopes(nu, temp, m)
-        dk_dnu = self._combine(slopes["shear_viscosity"], slopes["bulk_viscosity"], a5)
+        temp, a5 = qf[TEMP], qf[A_ROWS]
+        eta = face_closures["shear_viscosity"]
+        dk_dnu = self.combine(face_closures["d_shear_viscosity"],
+                              face_closures["d_bulk_viscosity"], a5)
         cols = [NU, TEMP] + list(range(A_ROWS.start, A_ROWS.stop))
         return cols, np.concatenate([[dk_dnu, k_face / (2.0 * temp)], eta * self.bj[..., None]])

@@ -104,13 +104,13 @@ def _contact_group(nu, nu_c):
     return nu * g0, g0 + nu * radial_distribution_derivative(nu, nu_c)
 
 
-def _correction_derivative(nu, nu_c, prefactor, a, b, c):
+def _correction_derivative(nu, nu_c, prefactor, a, b, c, group=None):
     """d/dnu of ``prefactor (5 + a G)(5 + b G) / (c G^2)``.
 
     The quotient is ``(25/G^2 + 5 (a+b)/G + a b)/c``, so its G-derivative is
     ``-5 (10 + (a+b) G)/(c G^3)``; times dG/dnu.
     """
-    g, dg = _contact_group(nu, nu_c)
+    g, dg = _contact_group(nu, nu_c) if group is None else group
     return prefactor * (-5.0 * (10.0 + (a + b) * g) / (c * g**3)) * dg
 
 
@@ -132,7 +132,7 @@ def conductivity_correction(nu, restitution: float, nu_c: float = 0.67, *, g=Non
     return (1.0 + e) / 2.0 + np.pi / 16.0 * num / den
 
 
-def viscosity_correction_derivative(nu, restitution: float, nu_c: float = 0.67):
+def viscosity_correction_derivative(nu, restitution: float, nu_c: float = 0.67, *, group=None):
     """dJ/dnu of :func:`viscosity_correction`. Dimensionless.
 
     With a = 2(1+e)(3e-1), b = 4(1+e), c = 24 - 6(1-e)^2 - 5(1-e^2):
@@ -141,10 +141,10 @@ def viscosity_correction_derivative(nu, restitution: float, nu_c: float = 0.67):
     e = restitution
     return _correction_derivative(nu, nu_c, np.pi / 32.0, 2.0 * (1.0 + e) * (3.0 * e - 1.0),
                                   4.0 * (1.0 + e),
-                                  24.0 - 6.0 * (1.0 - e) ** 2 - 5.0 * (1.0 - e**2))
+                                  24.0 - 6.0 * (1.0 - e) ** 2 - 5.0 * (1.0 - e**2), group)
 
 
-def conductivity_correction_derivative(nu, restitution: float, nu_c: float = 0.67):
+def conductivity_correction_derivative(nu, restitution: float, nu_c: float = 0.67, *, group=None):
     """dM/dnu of :func:`conductivity_correction`. Dimensionless.
 
     With a = 3(1+e)^2(2e-1), b = 6(1+e), c = (1+e)(9+7e):
@@ -153,7 +153,7 @@ def conductivity_correction_derivative(nu, restitution: float, nu_c: float = 0.6
     e = restitution
     return _correction_derivative(nu, nu_c, np.pi / 16.0,
                                   3.0 * (1.0 + e) ** 2 * (2.0 * e - 1.0), 6.0 * (1.0 + e),
-                                  (1.0 + e) * (9.0 + 7.0 * e))
+                                  (1.0 + e) * (9.0 + 7.0 * e), group)
 
 
 # --- dimensionless factors ---------------------------------------------------
@@ -216,49 +216,51 @@ def density_heat_flux_factor(nu, restitution: float, nu_c: float = 0.67):
 # d/dnu of the factors above, analytic (G = nu g0, G' = dG/dnu = g0 + nu g0').
 
 
-def pressure_factor_derivative(nu, restitution: float, nu_c: float = 0.67):
+def pressure_factor_derivative(nu, restitution: float, nu_c: float = 0.67, *, group=None):
     """d/dnu of :func:`pressure_factor`: 1 + 4(1+e) nu g0 + 2(1+e) nu^2 g0'. Dimensionless."""
     e = restitution
+    if group is not None:  # nu g0 + nu (g0 + nu g0') = G + nu G'
+        return 1.0 + 2.0 * (1.0 + e) * (group[0] + nu * group[1])
     g0 = radial_distribution(nu, nu_c)
     dg0 = radial_distribution_derivative(nu, nu_c)
     return 1.0 + 2.0 * (1.0 + e) * (2.0 * nu * g0 + nu**2 * dg0)
 
 
-def shear_viscosity_factor_derivative(nu, restitution: float, nu_c: float = 0.67):
+def shear_viscosity_factor_derivative(nu, restitution: float, nu_c: float = 0.67, *, group=None):
     """d/dnu of :func:`shear_viscosity_factor`: 8 [J' nu G + J (G + nu G')] / (5 sqrt(pi)).
 
     Dimensionless (J' = :func:`viscosity_correction_derivative`).
     """
     nu = np.asarray(nu, dtype=float)
-    g, dg = _contact_group(nu, nu_c)
-    j = viscosity_correction(nu, restitution, nu_c)
-    dj = viscosity_correction_derivative(nu, restitution, nu_c)
+    g, dg = _contact_group(nu, nu_c) if group is None else group
+    j = viscosity_correction(nu, restitution, nu_c, g=g)
+    dj = viscosity_correction_derivative(nu, restitution, nu_c, group=(g, dg))
     return 8.0 * (dj * nu * g + j * (g + nu * dg)) / (5.0 * SQRT_PI)
 
 
-def bulk_viscosity_factor_derivative(nu, restitution: float, nu_c: float = 0.67):
+def bulk_viscosity_factor_derivative(nu, restitution: float, nu_c: float = 0.67, *, group=None):
     """d/dnu of :func:`bulk_viscosity_factor`: 4 (1+e) (G + nu G') / (3 sqrt(pi)). Dimensionless."""
     nu = np.asarray(nu, dtype=float)
-    g, dg = _contact_group(nu, nu_c)
+    g, dg = _contact_group(nu, nu_c) if group is None else group
     return 4.0 * (1.0 + restitution) * (g + nu * dg) / (3.0 * SQRT_PI)
 
 
-def conductivity_factor_derivative(nu, restitution: float, nu_c: float = 0.67):
+def conductivity_factor_derivative(nu, restitution: float, nu_c: float = 0.67, *, group=None):
     """d/dnu of :func:`conductivity_factor`: 4 [M' nu G + M (G + nu G')] / sqrt(pi).
 
     Dimensionless (M' = :func:`conductivity_correction_derivative`).
     """
     nu = np.asarray(nu, dtype=float)
-    g, dg = _contact_group(nu, nu_c)
-    m = conductivity_correction(nu, restitution, nu_c)
-    dm = conductivity_correction_derivative(nu, restitution, nu_c)
+    g, dg = _contact_group(nu, nu_c) if group is None else group
+    m = conductivity_correction(nu, restitution, nu_c, g=g)
+    dm = conductivity_correction_derivative(nu, restitution, nu_c, group=(g, dg))
     return 4.0 * (dm * nu * g + m * (g + nu * dg)) / SQRT_PI
 
 
-def dissipation_factor_derivative(nu, restitution: float, nu_c: float = 0.67):
+def dissipation_factor_derivative(nu, restitution: float, nu_c: float = 0.67, *, group=None):
     """d/dnu of :func:`dissipation_factor`: 12 (1 - e^2) (G + nu G') / sqrt(pi). Dimensionless."""
     nu = np.asarray(nu, dtype=float)
-    g, dg = _contact_group(nu, nu_c)
+    g, dg = _contact_group(nu, nu_c) if group is None else group
     return 12.0 * (1.0 - restitution**2) * (g + nu * dg) / SQRT_PI
 
 
@@ -372,14 +374,17 @@ def volume_fraction_slopes(nu, temperature, material: Material) -> dict[str, np.
     }
 
 
-def kinetic_coefficients(nu, temperature, material: Material) -> dict[str, np.ndarray]:
+def kinetic_coefficients(nu, temperature, material: Material,
+                         slopes: bool = False) -> dict[str, np.ndarray]:
     """p [Pa], eta, lambda [Pa s], kappa [kg/(m s)] and Gamma [W/m^3] at once (g0
-    evaluated once; the same values as the functions above)."""
+    evaluated once; the same values as the functions above); with ``slopes`` also their
+    d/dnu at fixed T as ``d_pressure``, ``d_shear_viscosity``, ... (g0' evaluated once)."""
     m = material
     e, nu_c = m.restitution, m.nu_c
-    g = nu * radial_distribution(nu, nu_c)
+    g0 = radial_distribution(nu, nu_c)
+    g = nu * g0
     transport = _transport_scale(temperature, m)
-    return {
+    out = {
         "pressure": m.density * temperature * pressure_factor(nu, e, nu_c, g=g),
         "shear_viscosity": transport * shear_viscosity_factor(nu, e, nu_c, g=g),
         "bulk_viscosity": transport * bulk_viscosity_factor(nu, e, nu_c, g=g),
@@ -387,3 +392,18 @@ def kinetic_coefficients(nu, temperature, material: Material) -> dict[str, np.nd
         "dissipation": m.density * temperature**1.5 / m.diameter * dissipation_factor(
             nu, e, nu_c, g=g),
     }
+    if slopes:
+        group = (g, g0 + nu * radial_distribution_derivative(nu, nu_c))
+        out.update({
+            "d_pressure": m.density * temperature * pressure_factor_derivative(
+                nu, e, nu_c, group=group),
+            "d_shear_viscosity": transport * shear_viscosity_factor_derivative(
+                nu, e, nu_c, group=group),
+            "d_bulk_viscosity": transport * bulk_viscosity_factor_derivative(
+                nu, e, nu_c, group=group),
+            "d_conductivity": transport * conductivity_factor_derivative(
+                nu, e, nu_c, group=group),
+            "d_dissipation": m.density * temperature**1.5 / m.diameter
+            * dissipation_factor_derivative(nu, e, nu_c, group=group),
+        })
+    return out
