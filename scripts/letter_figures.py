@@ -38,7 +38,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from granular_fv import closures  # noqa: E402
+from granular_fv.physics import closures  # noqa: E402
 from granular_fv.physics.material import Material  # noqa: E402
 from granular_fv.physics.orientation import OrientationParameters  # noqa: E402
 from granular_fv.problems.homogeneous_shear import HomogeneousShear  # noqa: E402
