@@ -61,7 +61,7 @@ def add_energy(engine, system, it) -> None:
         mu = closures.density_gradient_heat_coefficient(nu_f, temp_f, m)
         system.diffusion[TEMP, NU] += mu
         dnu_f = g.face_difference(nu)
-        dmu = {NU: closures.volume_fraction_slopes(nu_f, temp_f, m)["density_gradient"],
+        dmu = {NU: closures.density_gradient_heat_coefficient_slope(nu_f, temp_f, m),
                TEMP: 1.5 * mu / temp_f}
         for col in (NU, TEMP):
             system.flux_coupling(TEMP, col, -dmu[col] * dnu_f, q0)

@@ -351,27 +351,11 @@ def collisional_dissipation(nu, temperature, material: Material):
 # --- volume-fraction derivatives of the dimensional coefficients ---------------
 
 
-def volume_fraction_slopes(nu, temperature, material: Material) -> dict[str, np.ndarray]:
-    """d/dnu at fixed T of p, eta, lambda, kappa, Gamma and mu (the ``-mu grad nu`` heat
-    flux coefficient), from the analytic factor derivatives above.
-
-    Keys ``pressure`` [Pa], ``shear_viscosity``, ``bulk_viscosity`` [Pa s],
-    ``conductivity`` [kg/(m s)], ``dissipation`` [W/m^3], ``density_gradient``
-    [kg m/s^3] (all per unit volume fraction).
-    """
+def density_gradient_heat_coefficient_slope(nu, temperature, material: Material):
+    """d mu/d nu at fixed T of :func:`density_gradient_heat_coefficient` [kg m/s^3]."""
     m = material
-    e, nu_c = m.restitution, m.nu_c
-    transport = _transport_scale(temperature, m)
-    return {
-        "pressure": m.density * temperature * pressure_factor_derivative(nu, e, nu_c),
-        "shear_viscosity": transport * shear_viscosity_factor_derivative(nu, e, nu_c),
-        "bulk_viscosity": transport * bulk_viscosity_factor_derivative(nu, e, nu_c),
-        "conductivity": transport * conductivity_factor_derivative(nu, e, nu_c),
-        "dissipation": (m.density * temperature**1.5 / m.diameter
-                        * dissipation_factor_derivative(nu, e, nu_c)),
-        "density_gradient": (m.density * m.diameter * temperature**1.5
-                             * density_heat_flux_factor_derivative(nu, e, nu_c)),
-    }
+    return (m.density * m.diameter * temperature**1.5
+            * density_heat_flux_factor_derivative(nu, m.restitution, m.nu_c))
 
 
 def kinetic_coefficients(nu, temperature, material: Material,

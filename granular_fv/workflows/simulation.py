@@ -15,6 +15,10 @@
 * optionally ``rate(new, old, dt)``: the scaled rate of change for the steady
   test (default: the difference quotient of the step).
 
+Callbacks (``callbacks``: callables ``f(sim) -> str | None``) run after every
+accepted step; one that returns a status string stops the run with that status
+(a problem's own stop criteria, e.g. a monitor of the flow's evolution).
+
 A step is accepted when it converges and the new state is admissible;
 otherwise it is retried with half the step.  Easy steps (few sweeps) let the
 step grow (``GROWTH``) up to ``dt_max``.  The run stops at ``t_end``, at
@@ -68,8 +72,9 @@ class Simulation:
     """Run a model from its state to a stop criterion, writing snapshots."""
 
     def __init__(self, model, schedule: Schedule, scales: np.ndarray,
-                 writer: SnapshotWriter | None = None):
+                 writer: SnapshotWriter | None = None, callbacks=()):
         self.model = model
+        self.callbacks = list(callbacks)
         self.schedule = schedule
         self.scales = np.asarray(scales, dtype=float)
         self.writer = writer
@@ -157,14 +162,16 @@ class Simulation:
                 factor = next((f for limit, f in GROWTH if sweeps <= limit), 1.0)
                 self.dt = min(self.dt * factor, s.dt_max)
             steady = s.steady_tol > 0 and self.rate < s.steady_tol
-            if steady or self.time >= t_out * (1 - 1e-12):
+            stop = "steady" if steady else next(
+                (r for r in (f(self) for f in self.callbacks) if r), None)
+            if stop or self.time >= t_out * (1 - 1e-12):
                 self.write()
             progress.update(self.step, self.time, dt_try, residual,
                             note=f"sweeps {sweeps} rate {self.rate:.2e}")
-            if steady:
-                status = "steady"
+            if stop:
+                status = stop
                 break
-        if self.writer is not None and self.writer.count and status != "steady" and \
+        if self.writer is not None and self.writer.count and \
                 self._last_written_time() != self.time:
             self.write()
         progress.update(self.step, self.time, self.dt, float("nan"), force=s.progress_interval > 0,
