@@ -1,0 +1,70 @@
+"""The local (Bagnold) balance of steady, fully developed chute flow (docs/physics.md).
+
+Down a plane inclined at beta (x down the slope, y normal to the base, free
+surface at y = h), the momentum balances of a steady, fully developed layer give
+
+    tau(y) = rho_p g sin(beta) int_y^h nu dy',   p(y) = rho_p g cos(beta) int_y^h nu dy',
+
+so tau/p = tan(beta) at every depth.  Away from the base and the surface
+(conduction negligible) production balances dissipation, tau dv/dy = Gamma, with
+tau = eta dv/dy: tau^2/eta = Gamma.  With p = rho_p T f1(nu),
+eta = rho_p d T^(1/2) f2(nu) and Gamma = rho_p T^(3/2) f3(nu)/d, T cancels:
+
+    tan(beta) = (f2 f3)^(1/2) / f1                                          (core)
+
+so nu is uniform in the core, and then p = rho_p T f1 gives
+T = g cos(beta) nu (h - y)/f1 and dv/dy = tau/eta gives
+v(y) - v(0) = (2/3) C [h^(3/2) - (h - y)^(3/2)], C = sin(beta)/(d f2) (g nu f1/cos beta)^(1/2).
+
+For spheres (alpha = 0); for oriented grains Eq. 4 changes tau and the working.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import brentq, minimize_scalar
+
+from granular_fv.physics import closures
+from granular_fv.physics.material import Material
+
+
+def local_balance_slope(nu, restitution: float, nu_c: float = 0.67):
+    """tan(beta) of the local balance, (f2 f3)^(1/2)/f1 at nu. Dimensionless."""
+    f1 = closures.pressure_factor(nu, restitution, nu_c)
+    f2 = closures.shear_viscosity_factor(nu, restitution, nu_c)
+    f3 = closures.dissipation_factor(nu, restitution, nu_c)
+    return np.sqrt(f2 * f3) / f1
+
+
+def steady_band(restitution: float, nu_c: float = 0.67) -> tuple[float, float, float]:
+    """(beta_min, beta_max, nu_min) [deg, deg, -]: the local balance has a dense root
+    for beta_min < beta < beta_max; beta_min is the slope's minimum over nu (at
+    nu_min), beta_max its limit at nu_c."""
+    eps = 1e-9
+    low = minimize_scalar(lambda nu: local_balance_slope(nu, restitution, nu_c),
+                          bounds=(1e-6, nu_c - eps), method="bounded",
+                          options={"xatol": 1e-10})
+    top = local_balance_slope(nu_c - eps, restitution, nu_c)
+    return (float(np.degrees(np.arctan(low.fun))), float(np.degrees(np.arctan(top))),
+            float(low.x))
+
+
+def core_volume_fraction(beta_deg: float, restitution: float, nu_c: float = 0.67):
+    """The dense root nu of the local balance at beta, or None outside the band."""
+    beta_min, beta_max, nu_min = steady_band(restitution, nu_c)
+    if not beta_min < beta_deg < beta_max:
+        return None
+    target = np.tan(np.radians(beta_deg))
+    return float(brentq(lambda nu: local_balance_slope(nu, restitution, nu_c) - target,
+                        nu_min, nu_c - 1e-12, xtol=1e-14))
+
+
+def bagnold_velocity(y, depth: float, nu: float, beta_deg: float, gravity: float,
+                     m: Material):
+    """v(y) - v(0) of the core's local balance [m/s] (zero slope at the surface)."""
+    beta = np.radians(beta_deg)
+    f1 = closures.pressure_factor(nu, m.restitution, m.nu_c)
+    f2 = closures.shear_viscosity_factor(nu, m.restitution, m.nu_c)
+    c = np.sin(beta) / (m.diameter * f2) * np.sqrt(gravity * nu * f1 / np.cos(beta))
+    below = np.clip(depth - np.asarray(y, dtype=float), 0.0, None)
+    return 2.0 / 3.0 * c * (depth**1.5 - below**1.5)
