@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from granular_fv.errors import InputError  # noqa: E402
 from granular_fv.io.snapshots import open_snapshots  # noqa: E402
 
 HISTORY_0D = (("Tstar", "T / (d γ̇)²"), ("S", "S"), ("theta", "θ [deg]"),
@@ -21,7 +22,9 @@ PROFILES_1D = (("nu", "ν"), ("vx", "v_x [m/s]"), ("T", "T [m²/s²]"), ("S", "S
 
 def plot_file(path, output=None) -> Path:
     """Write the standard figure of a snapshot file; returns the PNG path."""
-    ds = open_snapshots(path)
+    ds = open_snapshots(path)  # a damaged file raises SnapshotFileError (exit 2)
+    if ds.sizes["time"] == 0:
+        raise InputError(f"{path}: holds no snapshot yet (a run is writing it); plot it later")
     out = Path(output) if output else Path(path).with_suffix(".png")
     if "y" in ds.dims:
         fig = _profiles(ds)
@@ -38,6 +41,8 @@ def _histories(ds):
     fig, axes = plt.subplots(2, 3, figsize=(11, 6))
     t = ds.time.values
     for ax, (name, label) in zip(axes.flat, HISTORY_0D, strict=True):
+        if _absent(ax, ds, name):
+            continue
         ax.plot(t, ds[name].values)
         _time_axis(ax, t)
         ax.set_ylabel(label)
@@ -51,6 +56,8 @@ def _profiles(ds):
     nt = ds.sizes["time"]
     picks = sorted(set(np.linspace(0, nt - 1, min(nt, 5)).astype(int)))
     for ax, (name, label) in zip(axes.flat[:6], PROFILES_1D, strict=True):
+        if _absent(ax, ds, name):
+            continue
         for k in picks:
             ax.plot(ds[name].values[k], y, label=f"t = {float(ds.time[k]):.3g} s",
                     lw=2 if k == nt - 1 else 1, alpha=1 if k == nt - 1 else 0.5)
@@ -61,8 +68,12 @@ def _profiles(ds):
     t = ds.time.values
     third = ((ds["wall_slip_velocity"], "wall slip v_x − U_w [m/s]")
              if "wall_slip_velocity" in ds else (ds["vx"].isel(y=0), "v_x at first cell [m/s]"))
-    hist = ((ds["T"].mean("y"), "mean T [m²/s²]"), (ds["S"].mean("y"), "mean S"), third)
+    hist = ((ds["T"].mean("y"), "mean T [m²/s²]"),
+            (ds["S"].mean("y") if "S" in ds else None, "mean S"), third)
     for ax, (series, label) in zip(axes.flat[6:], hist, strict=True):
+        if series is None:
+            _absent(ax, ds, "S")
+            continue
         if "wall" in series.dims:
             for wall in series.wall.values:
                 ax.plot(t, series.sel(wall=wall).values, label=str(wall))
@@ -73,6 +84,15 @@ def _profiles(ds):
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     return fig
+
+
+def _absent(ax, ds, name) -> bool:
+    """Mark the panel of a field that the file does not hold (files of older versions)."""
+    if name in ds:
+        return False
+    ax.text(0.5, 0.5, f"{name}: not in this file", ha="center", va="center",
+            transform=ax.transAxes)
+    return True
 
 
 def _time_axis(ax, t):

@@ -32,3 +32,8 @@ class Progress:
         print(f"step {step:6d}  t = {t:.6e} s  dt = {dt:.3e} s  residual = "
               f"{residual:.2e}  wall = {wall:7.2f} s  ETA = {eta:7.1f} s {note}",
               file=self.stream, flush=True)
+
+
+def note(text: str, stream=None) -> None:
+    """One line for the user on stderr (what a run did instead of running)."""
+    print(text, file=sys.stderr if stream is None else stream, flush=True)

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 
+from granular_fv.io.locks import writer_of
 from granular_fv.io.snapshots import open_snapshots
 
 SUMMARY_FIELDS = ("nu", "vx", "T", "Tstar", "S", "theta", "p", "tau", "tau_over_p",
@@ -13,8 +14,9 @@ SUMMARY_FIELDS = ("nu", "vx", "T", "Tstar", "S", "theta", "p", "tau", "tau_over_
 
 
 def info_text(path) -> str:
+    """The summary; a damaged file raises SnapshotFileError (exit 2) in open_snapshots."""
     ds = open_snapshots(path)
-    case = json.loads(ds.attrs["case"])
+    case = json.loads(ds.attrs["case"])  # checked by open_snapshots
     lines = [f"{path}: {ds.attrs['format']} v{ds.attrs['format_version']}, written by "
              f"granular_fv {ds.attrs['granular_fv_version']} on {ds.attrs['created']}",
              f"case: {case['case']['kind']} — {case['case']['title']}"]
@@ -24,8 +26,11 @@ def info_text(path) -> str:
             for a in ("y", "x") if a in ds.dims]
     lines.append("grid: " + ("; ".join(grid) if grid else "none (0D)"))
     nt = ds.sizes["time"]
+    writer = writer_of(path)
+    if writer is not None:
+        lines.append(f"being written by {writer}")
     if nt == 0:
-        lines.append("no snapshot")
+        lines.append("no snapshot yet")
         return "\n".join(lines)
     lines.append(f"snapshots: {nt}, t = {float(ds.time[0]):.6g} .. {float(ds.time[-1]):.6g} s, "
                  f"last step {int(ds.step[-1])}")

@@ -13,11 +13,18 @@ flushed after every snapshot: another process can read a file while the run
 writes it, and a run killed at any moment leaves a file that is readable up
 to its last completed snapshot.  The time axis is extended last, so a reader
 never sees a time whose fields are not yet written.
+
+A writer holds the lock file ``OUT.h5.lock``; readers use SWMR only while
+it is held (:mod:`granular_fv.io.locks`).  Every read checks the file
+(:func:`_check`); one that fails raises :class:`SnapshotFileError` (exit 2).
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
+import logging
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +32,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from granular_fv.errors import InputError
+from granular_fv.io.case import CaseError, case_from_json
+from granular_fv.io.locks import FileLock, lock_path, open_hdf5, superblock, writer_of
 from granular_fv.version import __version__
+
+log = logging.getLogger(__name__)
 
 FORMAT = "granular_fv.io.snapshots"
 FORMAT_VERSION = 1
@@ -81,22 +93,37 @@ WALL_FIELDS = (
 WALLS = ("bottom", "top")
 
 
+class SnapshotFileError(InputError):
+    """A snapshot file that cannot be read: missing, damaged, not a snapshot file, or of a
+    newer format version.  Exit code 2."""
+
+
 class SnapshotWriter:
-    """Append snapshots to one HDF5 file.  Use as a context manager."""
+    """Append snapshots to one HDF5 file.  Use as a context manager.
+
+    The writer holds the file's lock (``lock``, a held :class:`FileLock`, or one it
+    takes itself and releases on close)."""
 
     def __init__(self, path, case_json: str, grid: Mapping[str, np.ndarray],
                  fields=STATE_FIELDS + DERIVED_FIELDS, append: bool = False,
-                 extra_attrs: Mapping | None = None, walls=()):
+                 extra_attrs: Mapping | None = None, walls=(), lock: FileLock | None = None):
         self.path = Path(path)
         self.specs = tuple(fields)
         self.wall_specs = tuple(walls)
-        if append:
-            self.file = _open_for_append(self.path)
-        else:
-            self.file = h5py.File(self.path, "w", libver="latest")
-            self._create(case_json, grid)
-            self.file.attrs.update(extra_attrs or {})
-        self.file.swmr_mode = True
+        self.own_lock = lock is None
+        self.lock = FileLock(lock_path(self.path), self.path).acquire() if lock is None else lock
+        try:
+            if append:
+                self.file = _open_for_append(self.path)
+            else:
+                self.file = h5py.File(self.path, "w", libver="latest")
+                self._create(case_json, grid)
+                self.file.attrs.update(extra_attrs or {})
+            self.file.swmr_mode = True
+        except (OSError, RuntimeError) as err:  # a directory in the way, ...
+            self._drop()
+            raise OSError(f"{self.path}: cannot write the snapshot file ({_one_line(err)})") \
+                from None
         self.count = int(self.file["time"].shape[0])
 
     def _create(self, case_json, grid):
@@ -138,23 +165,37 @@ class SnapshotWriter:
         groups = [(self.file["fields"], self.specs, fields)]
         if "walls" in self.file:
             groups.append((self.file["walls"], self.wall_specs, walls))
-        for group, specs, values in groups:
-            for spec in specs:
-                ds = group[spec.name]
+        try:
+            for group, specs, values in groups:
+                for spec in specs:
+                    ds = group[spec.name]
+                    ds.resize(n + 1, axis=0)
+                    ds[n] = np.asarray(values[spec.name], float)
+                    ds.flush()
+            for name, value in (("step", step), ("dt_next", dt_next), ("time", time)):
+                ds = self.file[name]
                 ds.resize(n + 1, axis=0)
-                ds[n] = np.asarray(values[spec.name], float)
+                ds[n] = value
                 ds.flush()
-        for name, value in (("step", step), ("dt_next", dt_next), ("time", time)):
-            ds = self.file[name]
-            ds.resize(n + 1, axis=0)
-            ds[n] = value
-            ds.flush()
-        self.file.flush()
+            self.file.flush()
+        except (OSError, RuntimeError) as err:  # disk full, file system gone, ...
+            raise InputError(f"{self.path}: cannot write the snapshot at t = {time:.6g} s "
+                             f"({_one_line(err)}); the file holds the snapshots before it") \
+                from None
         self.count = n + 1
 
     def close(self):
-        if self.file.id.valid:
-            self.file.close()
+        try:
+            if self.file.id.valid:
+                self.file.close()
+        except (OSError, RuntimeError) as err:  # the error that stopped the run is reported
+            log.error("%s: closing failed: %s", self.path, _one_line(err))
+        finally:
+            self._drop()
+
+    def _drop(self):
+        if self.own_lock:
+            self.lock.release()
 
     def __enter__(self):
         return self
@@ -163,20 +204,13 @@ class SnapshotWriter:
         self.close()
 
 
-def _open_for_append(path: Path) -> h5py.File:
-    """Open a snapshot file to append to it.
+def _one_line(err: BaseException) -> str:
+    text = err.args[0] if isinstance(err, KeyError) and err.args else err  # no quotes
+    return " ".join(str(text).split()) or type(err).__name__
 
-    A file whose writer was killed still carries the SWMR-writer flag and
-    cannot be opened for writing; its completed snapshots are then copied
-    into a fresh file that atomically takes its place (nothing is lost).
-    """
-    try:
-        return h5py.File(path, "r+", libver="latest")
-    except OSError:
-        pass
-    tmp = path.with_name(path.name + ".restart-tmp")
-    with _open(path) as old, h5py.File(tmp, "w", libver="latest") as new:
-        n = old["time"].shape[0]
+
+def _copy_snapshots(old: h5py.File, n: int, path: Path) -> None:
+    with h5py.File(path, "w", libver="latest") as new:
         new.attrs.update(dict(old.attrs))
         if "grid" in old:
             old.copy("grid", new)
@@ -192,30 +226,141 @@ def _open_for_append(path: Path) -> h5py.File:
                 ds = fg.create_dataset(name, data=src[:n], maxshape=(None,) + src.shape[1:],
                                        chunks=src.chunks)
                 ds.attrs.update(dict(src.attrs))
+
+
+def _damaged(path, why: str) -> SnapshotFileError:
+    return SnapshotFileError(f"{path}: damaged snapshot file: {why}")
+
+
+#: What a damaged file raises in h5py (besides our own errors).
+_H5_ERRORS = (OSError, KeyError, RuntimeError, ValueError, TypeError, IndexError)
+
+
+def _open_for_append(path: Path) -> h5py.File:
+    """Open a (checked) snapshot file to append to it.
+
+    A file whose writer was killed still carries HDF5's writer flags and
+    cannot be opened for writing; its completed snapshots are then copied
+    into a fresh file that atomically takes its place (nothing is lost).
+    """
+    sb = superblock(path)
+    if not (sb and sb["flags"]):
+        return h5py.File(path, "r+", libver="latest")
+    tmp = path.with_name(path.name + ".restart-tmp")
+    with _reading(path, live=False) as (old, n):
+        try:
+            _copy_snapshots(old, n, tmp)
+        except (OSError, RuntimeError) as err:
+            raise InputError(f"{tmp}: cannot write ({_one_line(err)})") from None
     tmp.replace(path)
     return h5py.File(path, "r+", libver="latest")
 
 
-def _open(path) -> h5py.File:
-    f = h5py.File(path, "r", libver="latest", swmr=True)
-    if f.attrs.get("format") != FORMAT:
-        f.close()
-        raise ValueError(f"{path}: not a granular_fv snapshot file")
-    return f
+@contextlib.contextmanager
+def _reading(path, live: bool | None = None):
+    """Open a snapshot file for reading and check it (:func:`_check`); yields (file, n)
+    with n the number of completed snapshots.  ``live``: a writer writes it now (default:
+    asked of its lock file).  What h5py raises on reading a damaged file becomes
+    :class:`SnapshotFileError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise SnapshotFileError(f"{path}: {'not a file' if path.exists() else 'no such file'}")
+    if path.stat().st_size == 0:
+        raise _damaged(path, "the file is empty")
+    live = writer_of(path) is not None if live is None else live
+    f = view = None
+    try:
+        f, view = open_hdf5(path, live)
+        yield f, _check(f, path, live)
+    except InputError:
+        raise
+    except _H5_ERRORS as err:
+        raise _damaged(path, _one_line(err)) from None
+    finally:
+        if f is not None:
+            with contextlib.suppress(*_H5_ERRORS):
+                f.close()
+        if view is not None:
+            view.close()
 
 
-def read_last(path) -> dict:
-    """The last completed snapshot: time, step, dt_next, case JSON and every field."""
-    with _open(path) as f:
-        n = f["time"].shape[0]
+def _text(value):
+    return value.decode(errors="replace") if isinstance(value, bytes) else value
+
+
+def _check(f: h5py.File, path: Path, live: bool) -> int:
+    """The number of completed snapshots of a file that passes every check, else raise."""
+    fmt = _text(f.attrs.get("format"))
+    if fmt != FORMAT:
+        what = "no format attribute" if fmt is None else f"format {fmt!r}"
+        raise SnapshotFileError(f"{path}: damaged, or not a granular_fv snapshot file: {what} "
+                                f"(expected {FORMAT!r})")
+    version = f.attrs.get("format_version")
+    if isinstance(version, np.ndarray) and version.shape == ():
+        version = version[()]
+    if (isinstance(version, bool | np.bool_) or not isinstance(version, numbers.Real)
+            or not float(version).is_integer()):
+        raise _damaged(path, f"format_version {_text(version)!r} is not a whole number")
+    if version > FORMAT_VERSION:
+        raise SnapshotFileError(f"{path}: snapshot format version {int(version)} is newer than "
+                                f"the version this granular_fv {__version__} reads "
+                                f"({FORMAT_VERSION}); update granular_fv to read it")
+    if version < 1:
+        raise _damaged(path, f"format_version {int(version)} (versions start at 1)")
+    if not isinstance(_text(f.attrs.get("case")), str):
+        raise _damaged(path, "no case attribute")
+    for name in ("time", "step", "dt_next"):
+        if not isinstance(f.get(name), h5py.Dataset) or f[name].ndim != 1:
+            raise _damaged(path, f"no /{name} axis")
+    if not isinstance(f.get("fields"), h5py.Group):
+        raise _damaged(path, "no /fields group")
+    grid = f.get("grid", {})
+    shape = tuple(len(grid[a]) for a in ("y", "x") if a in grid)
+    for spec in STATE_FIELDS:
+        if spec.name not in f["fields"]:
+            raise _damaged(path, f"no field /fields/{spec.name}")
+    n = f["time"].shape[0]
+    arrays = [(f"/{k}", f[k], ()) for k in ("step", "dt_next")]
+    arrays += [(f"/fields/{k}", ds, shape) for k, ds in f["fields"].items()]
+    arrays += [(f"/walls/{k}", ds, (2,)) for k, ds in f.get("walls", {}).items()]
+    for name, ds, rest in arrays:
+        if not isinstance(ds, h5py.Dataset) or ds.shape[1:] != rest:
+            raise _damaged(path, f"{name} is not an array of shape (time,) + {rest}")
+        if ds.shape[0] < n:
+            raise _damaged(path, f"{name} holds {ds.shape[0]} snapshots, the time axis {n}")
+    if n == 0:
+        if live:
+            return 0
+        raise _damaged(path, "it holds no snapshot")
+    t, steps = f["time"][:n], f["step"][:n]
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise _damaged(path, "its times are not finite and strictly increasing")
+    if np.any(np.diff(steps) <= 0):
+        raise _damaged(path, "its steps are not increasing")
+    for spec in STATE_FIELDS:
+        if not np.all(np.isfinite(f["fields"][spec.name][n - 1])):
+            raise _damaged(path, f"field {spec.name} of its last snapshot (t = {t[-1]:.6g} s) "
+                                 "is not finite")
+    if not np.isfinite(f["dt_next"][n - 1]):
+        raise _damaged(path, "the step size stored with its last snapshot is not finite")
+    try:
+        case_from_json(_text(f.attrs["case"]), source=str(path))
+    except CaseError as err:
+        raise _damaged(path, f"its stored case is invalid ({_one_line(err)})") from None
+    return n
+
+
+def read_last(path, live: bool | None = None) -> dict:
+    """The last completed snapshot of a checked file: time, step, dt_next, case JSON, count
+    and every field."""
+    with _reading(path, live) as (f, n):
         if n == 0:
-            raise ValueError(f"{path}: holds no snapshot")
+            raise SnapshotFileError(f"{path}: holds no snapshot yet (a run is writing it)")
         out = {"time": float(f["time"][n - 1]), "step": int(f["step"][n - 1]),
-               "dt_next": float(f["dt_next"][n - 1]), "case": f.attrs["case"],
+               "dt_next": float(f["dt_next"][n - 1]), "case": _text(f.attrs["case"]),
                "count": n, "fields": {}}
         for name, ds in f["fields"].items():
-            if ds.shape[0] >= n:
-                out["fields"][name] = ds[n - 1]
+            out["fields"][name] = ds[n - 1]
         return out
 
 
@@ -226,12 +371,13 @@ def open_snapshots(path):
     with ``wall`` = ("bottom", "top").
 
     Only completed snapshots are returned (a file still being written, or
-    left by a killed run, is cut at its last full snapshot).
+    left by a killed run, is cut at its last full snapshot).  A file that is
+    damaged raises :class:`SnapshotFileError`; one that a run is writing may
+    hold no snapshot yet (an empty time axis).
     """
     import xarray as xr
 
-    with _open(path) as f:
-        n = f["time"].shape[0]
+    with _reading(path) as (f, n):
         coords = {"time": ("time", f["time"][:n], {"units": "s"})}
         dims = ("time",)
         for axis in ("y", "x"):
@@ -246,5 +392,5 @@ def open_snapshots(path):
             coords["wall"] = ("wall", list(WALLS))
             for name, ds in f["walls"].items():
                 data[f"wall_{name}"] = (("time", "wall"), ds[:n], dict(ds.attrs))
-        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        attrs = {k: _text(v) for k, v in f.attrs.items()}
     return xr.Dataset(data, coords=coords, attrs=attrs)

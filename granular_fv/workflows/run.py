@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import logging
+import os
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from granular_fv.errors import InputError
+from granular_fv.errors import DivergenceError, InputError
 from granular_fv.io.case import Case, CaseError, case_from_json
-from granular_fv.io.snapshots import SnapshotWriter, read_last
+from granular_fv.io.locks import FileLock, lock_path
+from granular_fv.io.progress import note
+from granular_fv.io.snapshots import SnapshotFileError, SnapshotWriter, read_last
 from granular_fv.problems import problem_for
 from granular_fv.workflows.simulation import Schedule, Simulation
 
@@ -18,6 +22,8 @@ log = logging.getLogger(__name__)
 
 #: Sections that may differ between a run and its restart.
 RESTART_FREE_SECTIONS = ("run", "output")
+#: Free space a run needs on the disk of its output directory before it starts [bytes].
+MIN_FREE_BYTES = 4 * 2**20
 
 
 @dataclass
@@ -37,9 +43,33 @@ def default_output(case: Case) -> Path:
     return Path(Path(case.source).stem + ".h5") if case.source != "<case>" else Path("out.h5")
 
 
-def prepare_output(case: Case, output, overwrite: bool, restart: bool) -> Path:
-    """Check the output path: never overwrite without asking."""
+def output_path(case: Case, output) -> Path:
+    """The snapshot file of a run, its directory created; InputError when the directory
+    cannot hold it (not a directory, cannot be created or written, disk full)."""
     path = Path(output) if output is not None else default_output(case)
+    parent = path.parent
+    existing = next(p for p in (parent, *parent.parents) if p.exists() or p == Path(p.anchor))
+    if not existing.is_dir():
+        raise InputError(f"{path}: cannot create the output directory: {existing} is not a "
+                         f"directory")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"{parent}: cannot create the output directory "
+                         f"({err.strerror or err})") from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{parent}: the output directory is not writable")
+    free = shutil.disk_usage(parent).free
+    if free < MIN_FREE_BYTES:
+        raise InputError(f"{parent}: only {free / 2**20:.2f} MiB free on its disk; a run needs "
+                         f"at least {MIN_FREE_BYTES / 2**20:.0f} MiB (disk full?)")
+    return path
+
+
+def prepare_output(case: Case, output, overwrite: bool, restart: bool) -> Path:
+    """Check the output path: never overwrite without asking; a restart's file must be a
+    sound snapshot file of the same case.  The caller holds the file's lock."""
+    path = output_path(case, output)
     if restart:
         if not path.exists():
             raise InputError(f"{path}: --restart needs an existing snapshot file")
@@ -56,7 +86,6 @@ def prepare_output(case: Case, output, overwrite: bool, restart: bool) -> Path:
     elif path.exists() and not overwrite:
         raise InputError(f"{path}: output file exists; pass --overwrite to replace it or "
                          f"--restart to continue it")
-    path.parent.mkdir(parents=True, exist_ok=True)
     return path
 
 
@@ -85,28 +114,48 @@ def run(case: Case, output=None, *, overwrite: bool = False, restart: bool = Fal
         quiet: bool = False) -> RunResult:
     """Run ``case`` and write its snapshots; returns a :class:`RunResult`.
 
-    Raises CaseError/InputError for bad input and DivergenceError when the
-    solution diverges (the last good state is then already on disk).
+    The run holds the lock file ``OUT.h5.lock`` while it checks and writes its
+    file, so a second run on the same file is refused (InputError).  Raises
+    CaseError/InputError for bad input (a damaged restart file too) and
+    DivergenceError when the solution diverges (the last good state is then
+    already on disk).
     """
-    path = prepare_output(case, output, overwrite, restart)
+    path = output_path(case, output)
+    with FileLock(lock_path(path), path) as lock:
+        prepare_output(case, path, overwrite, restart)
+        return _run_locked(case, path, lock, restart, quiet)
+
+
+def _run_locked(case: Case, path: Path, lock: FileLock, restart: bool, quiet: bool):
     problem = problem_for(case)
     direct = problem.direct_solution(path)
     if direct is not None:
         with SnapshotWriter(path, case.to_json(), problem.grid, walls=problem.wall_fields,
-                            extra_attrs=problem.file_attrs) as w:
+                            extra_attrs=problem.file_attrs, lock=lock) as w:
             w.write(0.0, 0, 0.0, direct)
         return RunResult(path, "steady_solve", 0.0, 0,
                          {k: float(np.mean(v)) for k, v in direct.items()})
     sim = simulation_from_case(case, quiet=quiet)
     if restart:
         last = read_last(path)
-        sim.model.set_state(problem.state_from_snapshot(last["fields"]))
+        try:
+            state = problem.state_from_snapshot(last["fields"])
+            sim.model.check(state, last["time"], last["step"])
+        except (DivergenceError, KeyError, ValueError) as err:
+            raise SnapshotFileError(f"{path}: damaged snapshot file: its last state cannot be "
+                                    f"restarted from ({err})") from None
+        sim.model.set_state(state)
         sim.time, sim.step, sim.dt = last["time"], last["step"], last["dt_next"]
+        if sim.time >= case.run.t_end * (1 - 1e-12):
+            if not quiet:
+                note(f"{path}: nothing to do: already at t_end = {case.run.t_end:.6g} s "
+                     f"(the last snapshot is at t = {sim.time:.6g} s)")
+            return RunResult(path, "end_time", sim.time, sim.step, problem.final_scalars(sim))
         writer = SnapshotWriter(path, None, problem.grid, append=True,
-                                walls=problem.wall_fields)
+                                walls=problem.wall_fields, lock=lock)
     else:
         writer = SnapshotWriter(path, case.to_json(), problem.grid, walls=problem.wall_fields,
-                                extra_attrs=problem.file_attrs)
+                                extra_attrs=problem.file_attrs, lock=lock)
     sim.writer = writer
     with writer:
         status = sim.run(write_initial=not restart)

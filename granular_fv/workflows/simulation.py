@@ -119,6 +119,8 @@ class Simulation:
     def run(self, write_initial: bool = True) -> str:
         """Advance to a stop criterion; returns why it stopped."""
         s, model = self.schedule, self.model
+        if not write_initial and self.time >= s.t_end * (1 - 1e-12):
+            return "end_time"  # a restart of a run that reached t_end: nothing to do
         if write_initial:
             model.check(model.state, self.time, self.step)
             self.write()
