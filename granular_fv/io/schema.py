@@ -111,8 +111,15 @@ class MaterialSection:
 class OrientationSection:
     """Parameters and initial state of Eq. 10."""
 
-    phi: float | str = key("fit", low=-1.0, high=1.0, doc='"fit" (Fig. 2) or a number')
-    psi: float | str = key("fit", low=0.0, doc='"fit" (Fig. 2) or a number >= 0')
+    phi: float | str | list = key("fit", low=-1.0, high=1.0,
+                                  doc='"fit" (the Fig. 2 form), a number, the form\'s '
+                                      '[a1, a2, a3, a4] (8 numbers: prolate, then oblate), or a '
+                                      'table: rows [r_g, phi] or [nu, r_g, phi] (homogeneous_shear '
+                                      'only)')
+    psi: float | str | list = key("fit", low=0.0,
+                                  doc='"fit" (the Fig. 2 form), a number >= 0, the form\'s '
+                                      '[b1, b2, b3], or a table: rows [r_g, psi] or '
+                                      '[nu, r_g, psi] (psi > 0)')
     initial: list | str = key("isotropic",
                               doc='"isotropic", [Axx, Ayy, Axy, Axz, Ayz] or a 3x3 table '
                                   '(tr A = 1, A >= 0)')
@@ -133,6 +140,10 @@ class TemperatureSection:
                                doc="initial T/(d gamma_dot)^2 (balance mode)")
     density_gradient_flux: bool = key(False, doc="add the heat flux -rho_p d f5 T^(3/2) grad nu "
                                                  "(Garzo-Dufty; optional, off by default)")
+    dissipation: str | list = key("sphere", choices=("sphere",),
+                                  doc='energy closure: "sphere" (Gamma of spheres), or [c, k, '
+                                      'b_G, b_S]: Gamma times F = 1 + c |r_g|^k (1 - b_S S)/(1 + '
+                                      'b_G nu g0) (trailing ones default to k = 2, b_G = b_S = 0)')
 
 
 @dataclass(frozen=True)

@@ -47,8 +47,15 @@ from granular_fv.io.values import (
     _fmt_range,
     _table,
 )
+from granular_fv.physics.energy_closure import SPHERE, EnergyClosure, closure_problem
 from granular_fv.physics.material import Material
-from granular_fv.physics.orientation import FIT_RANGE_ASPECT, FIT_RANGE_NU, OrientationParameters
+from granular_fv.physics.orientation import (
+    FIT_RANGE_ASPECT,
+    FIT_RANGE_NU,
+    OrientationParameters,
+    ParameterTable,
+    table_problem,
+)
 
 log = logging.getLogger(__name__)
 
@@ -113,11 +120,27 @@ class Case:
         return Material(m.density, m.diameter, m.restitution, m.aspect_ratio, m.alpha, m.nu_c)
 
     def orientation_model(self) -> OrientationParameters:
-        o = self.orientation
-        return OrientationParameters(
-            phi=None if o.phi == "fit" else float(o.phi),
-            psi=None if o.psi == "fit" else float(o.psi),
-        )
+        """phi and psi of Eq. 10 (docs/physics.md section 5): "fit" (the Fig. 2 forms), a
+        number, the forms' coefficients (a flat list) or a table (a list of rows)."""
+        o, kw = self.orientation, {}
+        for symbol in ("phi", "psi"):
+            value = getattr(o, symbol)
+            if isinstance(value, list) and value and not isinstance(value[0], list):
+                if symbol == "phi":
+                    kw["phi_prolate"] = tuple(float(v) for v in value[:4])
+                    kw["phi_oblate"] = tuple(float(v) for v in value[-4:])
+                else:
+                    kw["psi_coefficients"] = tuple(float(v) for v in value)
+                value = "fit"
+            kw[symbol] = (None if value == "fit" else ParameterTable(value, symbol == "psi")
+                          if isinstance(value, list) else float(value))
+        return OrientationParameters(**kw)
+
+    def energy_closure_model(self) -> EnergyClosure:
+        """The fluctuation-energy closure (temperature.dissipation, docs/physics.md
+        section 4): the sphere closure, or the dissipation factor with [c, k, b_G, b_S]."""
+        d = self.temperature.dissipation
+        return SPHERE if d == "sphere" else EnergyClosure("shape", *(float(v) for v in d))
 
     def initial_orientation(self) -> np.ndarray:
         """Initial A as five components."""
@@ -295,6 +318,7 @@ def _cross_checks(c: Case, data: _Input) -> None:
                         f"must be 1")
     if c.output.every > c.run.t_end:
         log.info("output.every > run.t_end: only the first and last states are written")
+    _check_orientation_parameters(c)
     r, nu = c.material.aspect_ratio, c.flow.nu
     if "fit" in (c.orientation.phi, c.orientation.psi):
         if not FIT_RANGE_ASPECT[0] <= r <= FIT_RANGE_ASPECT[1]:
@@ -303,6 +327,42 @@ def _cross_checks(c: Case, data: _Input) -> None:
         if not FIT_RANGE_NU[0] <= nu <= FIT_RANGE_NU[1]:
             log.warning("%s: flow.nu = %g is outside the range of the psi fit %s",
                         src, nu, FIT_RANGE_NU)
+
+
+def _check_orientation_parameters(c: Case) -> None:
+    """Coefficients and tables of phi and psi (docs/physics.md section 5)."""
+    src, o = c.source, c.orientation
+    for symbol, counts in (("phi", (4, 8)), ("psi", (3,))):
+        value = getattr(o, symbol)
+        if isinstance(value, list) and value and not isinstance(value[0], list):
+            if not (len(value) in counts and all(type(v) in (int, float) and np.isfinite(v)
+                                                 for v in value)):
+                raise CaseError(f"{src}: key orientation.{symbol} = {value!r}: the "
+                                f"coefficients of the Fig. 2 form are "
+                                f"{' or '.join(map(str, counts))} numbers, a table is a list "
+                                f"of rows")
+        why = table_problem(value, symbol, c.material.nu_c)
+        if why:
+            raise CaseError(f"{src}: key orientation.{symbol}: {why}")
+    model, r, nu = c.orientation_model(), c.material.aspect_ratio, c.flow.nu
+    if model.alignment_depends_on_nu and c.kind != "homogeneous_shear":
+        raise CaseError(f"{src}: key orientation.phi: a table per (nu, r_g) is available for "
+                        f"case kind 'homogeneous_shear' only (the {c.kind} engine takes one phi "
+                        f"per grain shape); give rows [r_g, phi]")
+    for symbol in ("phi", "psi"):
+        table = getattr(model, symbol)
+        if isinstance(table, ParameterTable) and not table.covers(nu, r):
+            log.warning("%s: orientation.%s: (nu, r_g) = (%g, %g) is outside the table; "
+                        "its end intervals are extrapolated linearly", src, symbol, nu, r)
+    phi, psi = float(model.alignment(r, nu)), float(model.relaxation(nu, r))
+    if not (abs(phi) <= 1.0 and psi >= 0.0):
+        raise CaseError(f"{src}: keys orientation.phi, orientation.psi: give phi = {phi:g}, "
+                        f"psi = {psi:g} at (nu, r_g) = ({nu:g}, {r:g}); need |phi| <= 1, "
+                        f"psi >= 0")
+    why = closure_problem(c.temperature.dissipation)
+    if why:
+        raise CaseError(f"{src}: key temperature.dissipation = "
+                        f"{c.temperature.dissipation!r}: {why}")
 
 
 def validate(raw: dict[str, Any], source: str = "<case>") -> Case:

@@ -6,14 +6,16 @@ continuous term                 FiPy term                                  impli
 (3/2) rho nu DT/Dt              Transient + Convection by the mass flux    T; nu, v_y (Newton)
 d(kappa dT/dy)/dy               Diffusion (T, T) + Convection (T, nu/T)    T, nu (Newton)
 -sigma:D                        source + gradient couplings (T, v)         v, T, nu, A (Newton)
--Gamma ~ T^(3/2)                ImplicitSource (T, T) + source             T, nu (Newton)
+-Gamma ~ T^(3/2)                ImplicitSource (T, T) + source             T, nu, A (Newton)
 Johnson-Jackson wall flux       wall-cell source                           nu, v_x, T, A (Newton)
 optional d(mu dnu/dy)/dy        Diffusion (T, nu) + Convection (T, nu/T)   nu, T (Newton)
 ==============================  =========================================  =======================
 
 The working -sigma:D is the full, orientation-dependent stress working of
-Eq. 4 (docs/physics.md section 2).  In prescribed-temperature mode the row
-becomes T = T_p (:func:`prescribe_temperature`).
+Eq. 4 (docs/physics.md section 2); Gamma is that of the engine's energy closure
+(:mod:`granular_fv.physics.energy_closure`; the sphere closure by default), whose
+factor depends on nu and, with alignment damping, on A (both slopes enter Newton).
+In prescribed-temperature mode the row becomes T = T_p (:func:`prescribe_temperature`).
 """
 
 from __future__ import annotations
@@ -107,7 +109,8 @@ def _add_working_and_dissipation(engine, system, it):
                    np.array([lam, zero, zero, one, lam, lam] + [lam] * n_a), m.alpha)
     production = stress_working(sigma[0], d_cell)
     w_p, w_eta, w_lam = (stress_working(sigma[k], d_cell) for k in (1, 2, 3))
-    dissipation = cc["dissipation"]
+    dissipation, d_dissipation, a_dissipation = engine.energy_closure.dissipation(
+        cc, nu, q0[A_ROWS], m.aspect_ratio, m.nu_c, slopes=True)
     # Newton in T: the pressure working -p tr D is linear in T, the viscous
     # working scales with T^(1/2) and Gamma with T^(3/2)
     pressure_working = p * w_p
@@ -117,12 +120,15 @@ def _add_working_and_dissipation(engine, system, it):
                                          - 1.5 * dissipation) / temp
     # Newton in nu of the local energy sources (g0 is steep in dense flow)
     net_slope = (cc["d_pressure"] * w_p + cc["d_shear_viscosity"] * w_eta
-                 + cc["d_bulk_viscosity"] * w_lam - cc["d_dissipation"])
+                 + cc["d_bulk_viscosity"] * w_lam - d_dissipation)
     system.local_coupling(TEMP, NU, net_slope, q0)
     # Newton in A (exact: -sigma:D is affine in A)
     slope_a = stress_working(sigma[6:], d_cell) - production
     system.source_matrix[TEMP, A_ROWS] += slope_a
     system.source[TEMP] -= np.sum(slope_a * q0[A_ROWS], axis=0)
+    if a_dissipation is not None:  # Newton in A of Gamma (a factor of the alignment S)
+        system.source_matrix[TEMP, A_ROWS] -= a_dissipation
+        system.source[TEMP] += np.sum(a_dissipation * q0[A_ROWS], axis=0)
     return [stress_working(sigma[0], d_units[k]) + stress_working(sigma[4 + k], d_cell)
             for k in range(len(VELOCITY_ROWS))]
 

@@ -58,6 +58,7 @@ from granular_fv.numerics.fipy_terms import (
 from granular_fv.numerics.geometry import Geometry1D
 from granular_fv.numerics.linear_system import LinearSystem
 from granular_fv.physics import closures
+from granular_fv.physics.energy_closure import SPHERE, EnergyClosure
 from granular_fv.physics.material import Material
 from granular_fv.physics.orientation import OrientationParameters
 
@@ -90,7 +91,8 @@ class Engine:
                  gravity=(0.0, 0.0), sweep: SweepSettings = SweepSettings(),
                  source: Callable[[float, np.ndarray], np.ndarray] | None = None,
                  prescribed_temperature: float | None = None,
-                 orientation_diffusivity: float = 0.0, density_gradient_flux: bool = False):
+                 orientation_diffusivity: float = 0.0, density_gradient_flux: bool = False,
+                 energy_closure: EnergyClosure = SPHERE):
         if prescribed_temperature is not None:  # the wall energy conditions do not apply
             walls = tuple(dataclasses.replace(w, temperature="adiabatic") for w in walls)
         self.material = material
@@ -106,6 +108,7 @@ class Engine:
         # heat flux
         self.orientation_diffusivity = float(orientation_diffusivity)
         self.density_gradient_flux = bool(density_gradient_flux)
+        self.energy_closure = energy_closure  # Gamma of the energy row (sphere by default)
         self.boundaries = tuple(make_boundary(w, normal, self.orientation_diffusivity > 0.0)
                                 for w, normal in zip(walls, self.geometry.normals, strict=True))
         self.reconstruction = Reconstruction(self.geometry, self.boundaries)

@@ -9,11 +9,12 @@ For states that depend on y only (1D meshes along the gradient direction; the
     d A/dt   = -v_y dA/dy + R(A, L, T, nu) [+ d(D_A dA/dy)/dy]             (Eq. 10)
 
 with sigma from Eq. 4 of the letter, q_y = -kappa dT/dy [- mu dnu/dy] and the
-closures of :mod:`granular_fv.physics.closures`.  The fluxes are separated out
-(:func:`y_fluxes`), so that a caller supplies their divergence: the 0-D problem
-has none, the manufactured solution differentiates the analytic flux, and the
-engine's discrete operator is checked against :func:`rates` point by point
-(tests/test_balance.py).
+closures of :mod:`granular_fv.physics.closures`; Gamma is that of the energy
+closure (:mod:`granular_fv.physics.energy_closure`: the sphere closure unless one
+is given).  The fluxes are separated out (:func:`y_fluxes`), so that a caller
+supplies their divergence: the 0-D problem has none, the manufactured solution
+differentiates the analytic flux, and the engine's discrete operator is checked
+against :func:`rates` point by point (tests/test_balance.py).
 
 States are arrays ``q`` with the nine fields of :mod:`granular_fv.physics.fields`
 on the first axis and any trailing point axes; ``dq`` holds their y-derivatives.
@@ -26,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from granular_fv.physics import closures
+from granular_fv.physics.energy_closure import SPHERE, EnergyClosure
 from granular_fv.physics.fields import A_ROWS, NU, TEMP, VX, VY
 from granular_fv.physics.material import Material
 from granular_fv.physics.orientation import OrientationParameters, orientation_rate
@@ -73,32 +75,37 @@ def y_fluxes(q, dq, m: Material, extensions: Extensions = Extensions()) -> np.nd
                            extensions.orientation_diffusivity * np.asarray(dq)[A_ROWS]])
 
 
-def fluctuation_energy_source(q, grad, m: Material) -> np.ndarray:
-    """-sigma:D - Gamma [W/m^3]: the local part of the energy balance."""
+def fluctuation_energy_source(q, grad, m: Material,
+                              energy_closure: EnergyClosure = SPHERE) -> np.ndarray:
+    """-sigma:D - Gamma [W/m^3]: the local part of the energy balance (Gamma of
+    ``energy_closure``)."""
     d, _ = kinematics(grad)
     c = closures.kinetic_coefficients(q[NU], q[TEMP], m)
-    return stress_working(state_stress(q, grad, m, c), d) - c["dissipation"]
+    gamma = energy_closure.dissipation(c, q[NU], q[A_ROWS], m.aspect_ratio, m.nu_c)
+    return stress_working(state_stress(q, grad, m, c), d) - gamma
 
 
 def rates(q, dq, flux_divergence, m: Material, orientation: OrientationParameters,
-          gravity=(0.0, 0.0)) -> np.ndarray:
+          gravity=(0.0, 0.0), energy_closure: EnergyClosure = SPHERE) -> np.ndarray:
     """d q/dt (9, ...) of the balance laws at states q with y-derivatives dq.
 
     ``flux_divergence`` is d/dy of :func:`y_fluxes` (8, ...), or 0 for
-    uniform fluxes.  Units: those of each field per second.
+    uniform fluxes; ``energy_closure`` gives Gamma.  Units: those of each field
+    per second.
     """
     q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
     dflux = np.broadcast_to(np.asarray(flux_divergence, dtype=float), (8,) + q.shape[1:])
     nu, vy, temp, rho = q[NU], q[VY], q[TEMP], m.density
     grad = velocity_gradient(dq)
     a = unpack_orientation(np.moveaxis(q[A_ROWS], 0, -1))
-    phi = orientation.alignment(m.aspect_ratio)
+    phi = orientation.alignment(m.aspect_ratio, nu)
     psi = orientation.relaxation(nu, m.aspect_ratio)
     out = np.empty(q.shape)
     out[NU] = -(dq[NU] * vy + nu * dq[VY])
     out[VX] = -vy * dq[VX] - dflux[FLUX_SIGMA_XY] / (rho * nu) + gravity[0]
     out[VY] = -vy * dq[VY] - dflux[FLUX_SIGMA_YY] / (rho * nu) + gravity[1]
-    out[TEMP] = -vy * dq[TEMP] + (dflux[FLUX_HEAT] + fluctuation_energy_source(q, grad, m)) / (
+    out[TEMP] = -vy * dq[TEMP] + (dflux[FLUX_HEAT]
+                                  + fluctuation_energy_source(q, grad, m, energy_closure)) / (
         1.5 * rho * nu)
     rate = orientation_rate(a, grad, temp, m.diameter, phi, psi)
     out[A_ROWS] = (-vy * dq[A_ROWS] + np.moveaxis(pack_orientation(rate), -1, 0)

@@ -1,8 +1,9 @@
 """Homogeneous simple shear ``v_x = shear_rate * y``: no space, T and A only.
 
 The balance laws of :mod:`granular_fv.physics.balance` for uniform fields:
-the energy balance ``(3/2) rho_p nu dT/dt = -sigma:D - Gamma`` and Eq. 10 of
-the letter for A, in the frame of :mod:`granular_fv.physics.tensors`
+the energy balance ``(3/2) rho_p nu dT/dt = -sigma:D - Gamma`` (Gamma of the
+energy closure, :mod:`granular_fv.physics.energy_closure`) and Eq. 10 of the
+letter for A, in the frame of :mod:`granular_fv.physics.tensors`
 (docs/physics.md section 6).  Two temperature modes:
 ``balance`` evolves T; ``prescribed`` holds T = T* (d gamma_dot)^2.
 
@@ -22,6 +23,7 @@ from scipy.optimize import root
 
 from granular_fv.physics import balance, closures
 from granular_fv.physics.derived import derived_fields
+from granular_fv.physics.energy_closure import SPHERE, EnergyClosure
 from granular_fv.physics.fields import A_COMPONENTS, A_ROWS, FIELDS, NU, TEMP, VX
 from granular_fv.physics.invariants import check_state
 from granular_fv.physics.material import Material
@@ -44,6 +46,7 @@ class HomogeneousShear:
     shear_rate: float  # gamma_dot [1/s], > 0
     temperature_mode: str = "balance"  # "balance" or "prescribed"
     tstar: float | None = None  # T/(d gamma_dot)^2 in prescribed mode
+    energy_closure: EnergyClosure = SPHERE  # Gamma of the energy balance
 
     @property
     def temperature_scale(self) -> float:
@@ -52,7 +55,7 @@ class HomogeneousShear:
 
     @property
     def phi(self) -> float:
-        return float(self.orientation.alignment(self.material.aspect_ratio))
+        return float(self.orientation.alignment(self.material.aspect_ratio, self.nu))
 
     @property
     def psi(self) -> float:
@@ -91,7 +94,8 @@ class HomogeneousShear:
         q[A_ROWS] = np.moveaxis(a5, -1, 0)
         dq = np.zeros_like(q)
         dq[VX] = self.shear_rate
-        out = balance.rates(q, dq, 0.0, self.material, self.orientation)
+        out = balance.rates(q, dq, 0.0, self.material, self.orientation,
+                            energy_closure=self.energy_closure)
         dtemp, da = out[TEMP], np.moveaxis(out[A_ROWS], 0, -1)
         return (dtemp if self.evolves_temperature else 0.0 * dtemp), da
 
@@ -176,13 +180,18 @@ class HomogeneousShear:
         ``[ln(T/(d gamma_dot)^2), A5]`` (balance mode; A5 only in prescribed
         mode), so that no trial has T <= 0.  ``guess`` is a scaled state as
         returned by :meth:`state` (default: isotropic A at the sphere
-        temperature T* = 2J/(15(1-e^2))).  If the root is not a valid state
+        temperature T* = 2J/(15(1-e^2)), divided by the energy closure's factor
+        at S = 0 when it is not the sphere closure).  If the root is not a valid state
         (A PSD with tr A = 1, T > 0), a short transient (200 strain units,
         Radau, also in ln T*) supplies a better start.  Raises
         :class:`SteadyStateError` when both attempts fail.
         """
         if guess is None:
-            guess = self.state(self.sphere_tstar() * self.temperature_scale, ISOTROPIC)
+            tstar = self.sphere_tstar()
+            m = self.material
+            if self.evolves_temperature and not self.energy_closure.is_sphere(m.aspect_ratio):
+                tstar /= float(self.energy_closure.factor(self.nu, m.aspect_ratio, 0.0, m.nu_c))
+            guess = self.state(tstar * self.temperature_scale, ISOTROPIC)
         if self.evolves_temperature and not np.asarray(guess, dtype=float)[0] > 0:
             raise ValueError(f"steady-state guess needs T > 0, got T* = {guess[0]}")
         y = self._log_state(guess)
@@ -231,11 +240,17 @@ class HomogeneousShear:
     # -- diagnostics ---------------------------------------------------------
 
     def diagnostics(self, temperature, a_components) -> dict[str, np.ndarray]:
-        """Derived outputs (S, theta, p, tau, T*, scaled stresses) for state(s)."""
+        """Derived outputs (S, theta, p, tau, T*, scaled stresses) for state(s); the
+        dissipation is that of the energy closure."""
         temperature = np.asarray(temperature, dtype=float)
-        return derived_fields(self.nu, temperature, a_components,
-                              simple_shear_gradient(self.shear_rate), self.material,
-                              self.shear_rate)
+        out = derived_fields(self.nu, temperature, a_components,
+                             simple_shear_gradient(self.shear_rate), self.material,
+                             self.shear_rate)
+        m = self.material
+        if not self.energy_closure.is_sphere(m.aspect_ratio):
+            out["dissipation"] = out["dissipation"] * self.energy_closure.factor(
+                self.nu, m.aspect_ratio, out["S"], m.nu_c)
+        return out
 
 
 # --- the case kind ---------------------------------------------------------------
@@ -297,7 +312,8 @@ class HomogeneousShearProblem(Problem):
     def solver(self) -> HomogeneousShear:
         c = self.case
         return HomogeneousShear(c.material_model(), c.orientation_model(), c.flow.nu,
-                                c.flow.shear_rate, c.temperature.mode, c.temperature.tstar)
+                                c.flow.shear_rate, c.temperature.mode, c.temperature.tstar,
+                                c.energy_closure_model())
 
     def model(self) -> HomogeneousModel:
         return HomogeneousModel(self.solver())

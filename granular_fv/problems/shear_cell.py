@@ -67,7 +67,8 @@ class ShearCellProblem(Problem):
                                     assembly=case.solver.assembly),
                       prescribed_temperature=prescribed_temperature(case),
                       orientation_diffusivity=case.orientation.diffusivity,
-                      density_gradient_flux=case.temperature.density_gradient_flux)
+                      density_gradient_flux=case.temperature.density_gradient_flux,
+                      energy_closure=case.energy_closure_model())
 
     def model(self) -> EngineModel:
         return EngineModel(self.engine(), self.case.shear_rate())

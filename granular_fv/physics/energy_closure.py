@@ -1,0 +1,154 @@
+"""Fluctuation-energy closure of non-spherical grains: a dissipation factor (docs/physics.md
+section 4, "Dissipation of non-spherical grains").
+
+The collisional dissipation of the sphere closure (:func:`granular_fv.physics.closures.
+collisional_dissipation`, Gamma_s = 12 (1 - e^2) nu G rho_p T^(3/2) / (sqrt(pi) d)) is
+multiplied by
+
+    F = 1 + c |r_g|^k (1 - b_S S) / (1 + b_G G),        G = nu g0(nu),
+
+with S the alignment of A (:func:`granular_fv.physics.orientation.alignment`).  c >= 0
+(``excess``) is the extra dissipation of elongated (or flattened) grains in dilute flow,
+k > 0 (``shape_exponent``) how it grows with |r_g|, b_G >= 0 (``density_damping``) how it
+fades with the contact density G and b_S in [0, 1] (``alignment_damping``) how it fades with
+alignment; F >= 1 for every state.  Equivalently the dissipation uses an effective
+restitution e_eff with 1 - e_eff^2 = F (1 - e^2) (:func:`effective_restitution`).
+
+F = 1 exactly for ``model = "sphere"`` (the default), for c = 0 and for r_g = 0: the sphere
+closure is then used unchanged (:meth:`EnergyClosure.is_sphere`; no arithmetic is done).
+F does not depend on T, so Gamma keeps its T^(3/2) scaling; its nu- and A-derivatives
+(:meth:`EnergyClosure.dissipation`) are analytic, dS/dA from the eigenvector of A'
+(:func:`alignment_gradient`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from granular_fv.physics.closures import radial_distribution, radial_distribution_derivative
+from granular_fv.physics.orientation import alignment
+from granular_fv.physics.tensors import unpack_orientation
+
+#: The closure's names in case files (``temperature.dissipation``).
+MODELS = ("sphere", "shape")
+#: The parameters in the order of the case key ``temperature.dissipation = [c, k, b_G, b_S]``
+#: (their names in ``granular-fv fit``), with their defaults and ranges.
+PARAMETERS = {"c": (None, 0.0, None), "k": (2.0, 0.0, None), "b_G": (0.0, 0.0, None),
+              "b_S": (0.0, 0.0, 1.0)}
+#: Change of the full A per unit change of each of its five stored components.
+_A_DIRECTIONS = unpack_orientation(np.eye(5)) - unpack_orientation(np.zeros(5))
+
+
+@dataclass(frozen=True)
+class EnergyClosure:
+    """The dissipation factor F of the module docstring (defaults: the sphere closure)."""
+
+    model: str = "sphere"  # "sphere" (F = 1) or "shape"
+    excess: float = 0.0  # c >= 0
+    shape_exponent: float = 2.0  # k > 0
+    density_damping: float = 0.0  # b_G >= 0
+    alignment_damping: float = 0.0  # b_S in [0, 1]
+
+    def __post_init__(self):
+        if self.model not in MODELS:
+            raise ValueError(f"model must be one of {MODELS}, not {self.model!r}")
+
+    def is_sphere(self, aspect_ratio: float) -> bool:
+        """True when F = 1 identically (the sphere closure is used as it is)."""
+        return self.model == "sphere" or self.excess == 0.0 or aspect_ratio == 0.0
+
+    def uses_alignment(self, aspect_ratio: float) -> bool:
+        """True when F depends on the orientation tensor (through S)."""
+        return not self.is_sphere(aspect_ratio) and self.alignment_damping != 0.0
+
+    def factor(self, nu, aspect_ratio: float, alignment_s=0.0, nu_c: float = 0.67):
+        """F at volume fraction(s) ``nu`` and alignment(s) S. Dimensionless, >= 1."""
+        return self.factor_slopes(nu, aspect_ratio, alignment_s, nu_c)[0]
+
+    def factor_slopes(self, nu, aspect_ratio: float, alignment_s=0.0, nu_c: float = 0.67):
+        """(F, dF/dnu at fixed A, dF/dS), broadcast over ``nu`` and ``alignment_s``."""
+        nu = np.asarray(nu, dtype=float)
+        s = np.asarray(alignment_s, dtype=float)
+        if self.is_sphere(aspect_ratio):
+            one = np.ones(np.broadcast(nu, s).shape)
+            return one, 0.0 * one, 0.0 * one
+        g = nu * radial_distribution(nu, nu_c)
+        dg = radial_distribution(nu, nu_c) + nu * radial_distribution_derivative(nu, nu_c)
+        shape = self.excess * abs(aspect_ratio) ** self.shape_exponent
+        damping = 1.0 / (1.0 + self.density_damping * g)
+        orient = 1.0 - self.alignment_damping * s
+        excess = shape * orient * damping
+        return (1.0 + excess, -excess * self.density_damping * dg * damping,
+                -shape * self.alignment_damping * damping + 0.0 * nu)
+
+    def dissipation(self, coefficients: dict, nu, a_components, aspect_ratio: float,
+                    nu_c: float = 0.67, slopes: bool = False):
+        """Gamma of this closure from the sphere closure's ``coefficients``
+        (:func:`~granular_fv.physics.closures.kinetic_coefficients` at nu, T).
+
+        ``a_components`` (5, ...) are the stored components of A at the same points.
+        Returns Gamma [W/m^3]; with ``slopes`` (Gamma, dGamma/dnu at fixed T and A,
+        dGamma/dA (5, ...) or None when F does not depend on A).  For the sphere
+        closure these are the coefficients' own arrays.
+        """
+        gamma = coefficients["dissipation"]
+        if self.is_sphere(aspect_ratio):
+            return (gamma, coefficients["d_dissipation"], None) if slopes else gamma
+        a5 = np.moveaxis(np.asarray(a_components, dtype=float), 0, -1)
+        s = alignment(unpack_orientation(a5))[0] if self.uses_alignment(aspect_ratio) else 0.0
+        f, df_dnu, df_ds = self.factor_slopes(nu, aspect_ratio, s, nu_c)
+        if not slopes:
+            return gamma * f
+        d_gamma = coefficients["d_dissipation"] * f + gamma * df_dnu
+        a_slope = None
+        if self.uses_alignment(aspect_ratio):
+            a_slope = gamma * df_ds * np.moveaxis(alignment_gradient(a5), -1, 0)
+        return gamma * f, d_gamma, a_slope
+
+    def __repr__(self) -> str:
+        if self.model == "sphere":
+            return "EnergyClosure(sphere)"
+        return (f"EnergyClosure(shape: c={self.excess:g}, k={self.shape_exponent:g}, "
+                f"b_G={self.density_damping:g}, b_S={self.alignment_damping:g})")
+
+
+SPHERE = EnergyClosure()
+
+
+def closure_problem(value) -> str | None:
+    """Why a value of the case key ``temperature.dissipation`` ("sphere" or [c, k, b_G, b_S],
+    trailing ones optional) is invalid, or None."""
+    if not isinstance(value, list):
+        return None if value == "sphere" else 'must be "sphere" or [c, k, b_G, b_S]'
+    names = list(PARAMETERS)
+    if not 1 <= len(value) <= len(names) or not all(
+            type(v) in (int, float) and np.isfinite(v) for v in value):
+        return "must be a list of 1 to 4 numbers [c, k, b_G, b_S]"
+    spans = {"c": "[0, inf)", "k": "(0, inf)", "b_G": "[0, inf)", "b_S": "[0, 1]"}
+    for name, v in zip(names, value, strict=False):
+        _, low, high = PARAMETERS[name]
+        if v < low or (name == "k" and v == 0.0) or (high is not None and v > high):
+            return f"{name} = {v!r} must be in {spans[name]}"
+    return None
+
+
+def alignment_gradient(a_components) -> np.ndarray:
+    """dS/dA_k (..., 5) for the five stored components of A (..., 5).
+
+    S is the largest eigenvalue of (3/2) A' with unit eigenvector u, so for a simple
+    eigenvalue dS = (3/2) u.dA.u: dS/dA_k = (3/2) u.E_k.u with E_k the change of the full
+    A per unit change of component k (A_zz = 1 - A_xx - A_yy).  Where the largest
+    eigenvalue is multiple (isotropic A) the derivative is that of one eigenvector.
+    """
+    a = unpack_orientation(a_components)
+    u = alignment(a)[1]
+    return 1.5 * np.einsum("...i,kij,...j->...k", u, _A_DIRECTIONS, u)
+
+
+def effective_restitution(factor, restitution: float):
+    """e_eff with 1 - e_eff^2 = F (1 - e^2): the restitution a sphere closure would need
+    for the same dissipation (nan where F (1 - e^2) > 1)."""
+    rest = 1.0 - np.asarray(factor, dtype=float) * (1.0 - restitution**2)
+    return np.sqrt(np.where(rest >= 0.0, rest, np.nan))
