@@ -214,6 +214,12 @@ class FileLock:
         locked = _flock(fd, fcntl.LOCK_EX if fcntl else 0)
         holder = _read_holder(fd)
         if _alive(fd, holder, locked):
+            if locked:
+                fcntl.flock(fd, fcntl.LOCK_UN)  # let its writer take it
+            deadline = time.monotonic() + 1.0
+            while holder is None and time.monotonic() < deadline:  # being created: who?
+                time.sleep(0.02)
+                holder = _read_holder(fd)
             os.close(fd)
             raise self._busy(holder)
         try:
@@ -346,10 +352,11 @@ def flags_cleared_view(path, sb: dict) -> io.RawIOBase:
 
 def open_hdf5(path: Path, live: bool) -> tuple[h5py.File, io.RawIOBase | None]:
     """(h5py file, view to close after it, or None) for reading ``path``: SWMR only while
-    a live writer writes it.  Raises ValueError (or h5py's error) for a damaged file."""
-    if live:
-        return h5py.File(path, "r", libver="latest", swmr=True), None
+    a live writer (``live``) has it open.  Raises ValueError (or h5py's error) for a
+    damaged file."""
     sb = superblock(path)
+    if live and (sb is None or sb["flags"]):
+        return h5py.File(path, "r", libver="latest", swmr=True), None
     if sb is not None and sb["eof"] is not None:
         if not sb["checksum_ok"]:
             raise ValueError("the checksum of its superblock is wrong")

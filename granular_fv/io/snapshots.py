@@ -94,8 +94,7 @@ WALLS = ("bottom", "top")
 
 
 class SnapshotFileError(InputError):
-    """A snapshot file that cannot be read: missing, damaged, not a snapshot file, or of a
-    newer format version.  Exit code 2."""
+    """A snapshot file that is missing, damaged, foreign or of a newer format (exit 2)."""
 
 
 class SnapshotWriter:
@@ -122,8 +121,7 @@ class SnapshotWriter:
             self.file.swmr_mode = True
         except (OSError, RuntimeError) as err:  # a directory in the way, ...
             self._drop()
-            raise OSError(f"{self.path}: cannot write the snapshot file ({_one_line(err)})") \
-                from None
+            raise OSError(f"{self.path}: cannot write it ({_one_line(err)})") from None
         self.count = int(self.file["time"].shape[0])
 
     def _create(self, case_json, grid):
@@ -267,7 +265,8 @@ def _reading(path, live: bool | None = None):
         raise SnapshotFileError(f"{path}: {'not a file' if path.exists() else 'no such file'}")
     if path.stat().st_size == 0:
         raise _damaged(path, "the file is empty")
-    live = writer_of(path) is not None if live is None else live
+    writer = writer_of(path) if live is None else None
+    live = writer is not None if live is None else live
     f = view = None
     try:
         f, view = open_hdf5(path, live)
@@ -275,6 +274,9 @@ def _reading(path, live: bool | None = None):
     except InputError:
         raise
     except _H5_ERRORS as err:
+        if live:  # caught between the writer's steps (it is opening the file)
+            raise SnapshotFileError(f"{path}: cannot be read now, {writer or 'a run'} is "
+                                    f"writing it ({_one_line(err)}); try again") from None
         raise _damaged(path, _one_line(err)) from None
     finally:
         if f is not None:

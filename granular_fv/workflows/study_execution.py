@@ -12,6 +12,10 @@ present.  A re-run runs only the points that are not done, so a study killed at
 any moment (even by SIGKILL) completes the missing points and gives the same
 table.  Failed points are recorded with their status and error message and are
 not retried unless asked (``retry_failed``).  See docs/studies.md.
+
+A running study holds ``DIR/study.lock`` (:mod:`granular_fv.io.locks`): a second
+study on the same directory is refused.  Local pool workers end when the
+study's process is gone, even after SIGKILL.
 """
 
 from __future__ import annotations
@@ -32,11 +36,15 @@ import pandas as pd
 
 from granular_fv.errors import DivergenceError, InputError
 from granular_fv.io.case import CaseError, case_from_json
+from granular_fv.io.locks import FileLock
 from granular_fv.workflows.study_files import FAILED_STATUSES, Point, Study, load_study
 from granular_fv.workflows.study_table import build_table, write_table
 
 # Messages keep the name of the public module granular_fv.workflows.study.
 log = logging.getLogger("granular_fv.workflows.study")
+
+#: The lock file a running study holds in its directory (a second study there is refused).
+STUDY_LOCK = "study.lock"
 
 
 # --- one point --------------------------------------------------------------
@@ -165,6 +173,25 @@ def _invalid_record(point: Point) -> dict:
     return record
 
 
+PARENT_CHECK = 0.5  # [s] how often a pool worker checks that its study still runs
+
+
+def _end_with_parent() -> None:
+    """Pool-worker initializer: end this worker when its parent (the study's process, or
+    the fork server that ends with it) is gone, even killed by SIGKILL when it cannot tell
+    its workers; at most PARENT_CHECK later."""
+    import threading
+
+    parent = os.getppid()
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(PARENT_CHECK)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="granular_fv-parent-watch", daemon=True).start()
+
+
 def _run_local(tasks, workers: int, on_done) -> list[int]:
     """Run tasks on a local process pool (in this process for one worker)."""
     if workers == 1:
@@ -172,7 +199,7 @@ def _run_local(tasks, workers: int, on_done) -> list[int]:
             on_done(run_point(task))
         return []
     lost = []
-    with cf.ProcessPoolExecutor(max_workers=workers) as pool:
+    with cf.ProcessPoolExecutor(max_workers=workers, initializer=_end_with_parent) as pool:
         futures = {pool.submit(run_point, task): task["index"] for task in tasks}
         for future in cf.as_completed(futures):
             try:
@@ -217,6 +244,11 @@ def execute(study, output_dir, workers: int | None = None, scheduler: str | None
     study = load_study(study)
     directory = Path(output_dir)
     (directory / "points").mkdir(parents=True, exist_ok=True)
+    with FileLock(directory / STUDY_LOCK, directory, what="study"):  # one study per directory
+        return _execute(study, directory, workers, scheduler, progress, retry_failed)
+
+
+def _execute(study: Study, directory: Path, workers, scheduler, progress, retry_failed):
     retry = study.retry_failed if retry_failed is None else retry_failed
     records, todo = {}, []
     for point in study.points:

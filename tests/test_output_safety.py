@@ -1,0 +1,354 @@
+"""Output files are never overwritten without --overwrite, never while another run writes
+them (the lock file OUT.h5.lock), and a study directory serves one study at a time; a
+study killed by SIGKILL leaves no worker process behind.  Output directories that cannot
+hold a run are refused before it starts.
+
+Runs that must overlap are real processes (the lock is a per-process flock), each bounded
+in time.
+"""
+
+import collections
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from helpers import CASES, cli_inprocess
+
+from granular_fv.errors import InputError
+from granular_fv.io.case import load_case
+from granular_fv.io.locks import FileLock, lock_path, writer_of
+from granular_fv.io.snapshots import STATE_FIELDS, SnapshotWriter, open_snapshots
+from granular_fv.workflows.run import run
+
+CELL = CASES / "shear_cell.toml"
+HS = CASES / "homogeneous_shear.toml"
+#: A shear-cell run that writes a snapshot every few ms for as long as its wall time.
+SLOW = ("--set", "grid.ny=40", "--set", "run.steady_tol=0", "--set", "run.t_end=5",
+        "--set", "run.dt_max=0.002", "--set", "output.every=0.001", "--set",
+        "output.progress=0")
+BOUND = 90  # [s] no process of these tests may take longer
+Usage = collections.namedtuple("Usage", "total used free")
+
+
+def start(*args, wall=8.0):
+    """``granular-fv run CELL ARGS`` (slow, stops at ``wall`` seconds) as a process."""
+    argv = [sys.executable, "-m", "granular_fv", "run", str(CELL), *map(str, args), *SLOW,
+            "--set", f"run.max_wall_time={wall}"]
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish(proc, timeout=BOUND):
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        pytest.fail(f"{proc.args} took more than {timeout} s")
+    return proc.returncode, out, err
+
+
+def wait_for(condition, proc, what, timeout=60):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        if proc is not None and proc.poll() is not None:
+            pytest.fail(f"{what}: the process ended first: {proc.communicate()}")
+        time.sleep(0.05)
+    pytest.fail(f"{what}: not within {timeout} s")
+
+
+def snapshots(path) -> int:
+    try:
+        return open_snapshots(path).sizes["time"]
+    except InputError:
+        return 0
+
+
+def assert_sound(path):
+    ds = open_snapshots(path)
+    assert ds.sizes["time"] >= 2
+    assert np.all(np.diff(ds.time.values) > 0) and np.all(np.diff(ds.step.values) > 0)
+    assert np.all(np.isfinite(ds["T"].values))
+    return ds
+
+
+# --- two runs, one file -----------------------------------------------------------------
+
+
+def test_no_second_writer_while_a_run_writes(tmp_path):
+    """A new run, an --overwrite run and a --restart run on the file of a run in progress
+    are refused (exit 2, naming the writer); the first run ends normally, its file whole."""
+    out = tmp_path / "cell.h5"
+    first = start("-o", out)
+    try:
+        wait_for(lambda: snapshots(out) >= 2, first, "first run writing")
+        assert writer_of(out).pid == first.pid
+        others = {"new": start("-o", out), "overwrite": start("-o", out, "--overwrite"),
+                  "restart": start("--restart", out)}
+        for mode, proc in others.items():
+            code, _, err = finish(proc)
+            assert code == 2, (mode, err)
+            assert f"{out}: in use: another run (pid {first.pid} on host" in err, (mode, err)
+            assert err.strip().count("\n") == 0 and "Traceback" not in err, (mode, err)
+        assert first.poll() is None, "the first run ended before the others were refused"
+    finally:
+        code, stdout, err = finish(first)
+    assert code == 0, err
+    assert "wall_time" in stdout
+    assert_sound(out)
+    assert not lock_path(out).exists()
+
+
+def test_two_runs_started_together_one_is_refused(tmp_path):
+    out = tmp_path / "new.h5"
+    a, b = start("-o", out, wall=6), start("-o", out, wall=6)
+    results = [finish(a), finish(b)]
+    codes = sorted(code for code, _, _ in results)
+    assert codes == [0, 2], results
+    loser = next(err for code, _, err in results if code == 2)
+    assert f"{out}: in use: another run (pid" in loser, loser
+    assert "Traceback" not in loser
+    assert_sound(out)
+    assert not lock_path(out).exists()
+
+
+def test_existing_output_needs_overwrite(tmp_path):
+    out = tmp_path / "hs.h5"
+    args = ("run", HS, "-o", out, "--set", 'run.method="steady"')
+    assert cli_inprocess(*args).returncode == 0
+    before = out.read_bytes()
+    res = cli_inprocess(*args)
+    assert res.returncode == 2 and "output file exists; pass --overwrite" in res.stderr
+    assert out.read_bytes() == before
+    assert cli_inprocess(*args, "--overwrite").returncode == 0
+    assert not lock_path(out).exists()
+
+
+# --- the lock file ------------------------------------------------------------------------
+
+
+def dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_stale_lock_of_a_dead_writer_is_taken_over(tmp_path, caplog):
+    out = tmp_path / "hs.h5"
+    pid = dead_pid()
+    lock_path(out).write_text(json.dumps(dict(pid=pid, host=os.uname().nodename,
+                                              started="2020-01-01T00:00:00+00:00",
+                                              what="run")))
+    assert writer_of(out) is None
+    result = run(load_case(HS, {"run.method": "steady"}), out)
+    assert result.status == "steady_solve"
+    assert f"taking over the lock of run (pid {pid} on host" in caplog.text
+    assert not lock_path(out).exists()
+
+
+def test_lock_without_content_is_stale_only_when_old(tmp_path):
+    out = tmp_path / "x.h5"
+    lock_path(out).touch()  # as left by a writer killed between creating and filling it
+    with pytest.raises(InputError, match="in use: another writer"):
+        FileLock(lock_path(out), out).acquire()
+    old = time.time() - 60
+    os.utime(lock_path(out), (old, old))
+    with FileLock(lock_path(out), out) as lock:
+        assert json.loads(lock_path(out).read_text())["pid"] == os.getpid()
+        assert lock.fd is not None
+    assert not lock_path(out).exists()
+
+
+def test_lock_is_released_when_a_run_fails(tmp_path):
+    out = tmp_path / "bad.h5"
+    res = cli_inprocess("run", CELL, "-o", out, "--set", "grid.ny=20", "--set", "run.dt=1.0",
+                        "--set", "solver.max_sweeps=1", "--set", "solver.sweep_tol=1e-14",
+                        "--set", "flow.initial_perturbation=0.3")
+    assert res.returncode == 3, res.stderr
+    assert not lock_path(out).exists()
+    res = cli_inprocess("run", HS, "-o", out, "--restart", out)  # another case: refused
+    assert res.returncode == 2 and not lock_path(out).exists()
+
+
+def test_reader_sees_a_live_writer(tmp_path):
+    """A file that a live process writes is read in SWMR mode: no snapshot yet, then its
+    snapshots; `plot` waits for the first one."""
+    out = tmp_path / "live.h5"
+    case_json = load_case(HS).to_json()
+    go, ready = os.pipe(), os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the writer
+        with SnapshotWriter(out, case_json, {}, fields=STATE_FIELDS) as w:
+            for k in range(3):
+                os.write(ready[1], b"x")
+                os.read(go[0], 1)
+                w.write(0.1 * k, k, 0.1, {s.name: np.float64(1.0) for s in STATE_FIELDS})
+        os._exit(0)
+    try:
+        os.read(ready[0], 1)
+        res = cli_inprocess("info", out)
+        assert res.returncode == 0, res.stderr
+        assert f"being written by run (pid {pid} on host" in res.stdout
+        assert "no snapshot yet" in res.stdout
+        res = cli_inprocess("plot", out)
+        assert res.returncode == 2 and "holds no snapshot yet" in res.stderr
+        os.write(go[1], b"x")
+        os.read(ready[0], 1)
+        assert "snapshots: 1, t = 0 .. 0 s" in cli_inprocess("info", out).stdout
+    finally:
+        os.write(go[1], b"xxx")
+        os.waitpid(pid, 0)
+    assert writer_of(out) is None and not lock_path(out).exists()
+
+
+# --- output directories -------------------------------------------------------------------
+
+
+def test_output_under_a_regular_file_is_refused(tmp_path):
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("x")
+    res = cli_inprocess("run", HS, "-o", blocker / "sub" / "out.h5")
+    assert res.returncode == 2, res.stderr
+    assert f"cannot create the output directory: {blocker} is not a directory" in res.stderr
+    assert blocker.read_text() == "x"
+
+
+@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0,
+                    reason="root writes into read-only directories")
+def test_read_only_directory_is_refused(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        res = cli_inprocess("run", HS, "-o", ro / "out.h5")
+    finally:
+        ro.chmod(0o755)
+    assert res.returncode == 2 and "not writable" in res.stderr, res.stderr
+    assert list(ro.iterdir()) == []
+
+
+def test_directory_without_write_permission_is_refused(tmp_path, monkeypatch):
+    """The check the test above makes for real, as any user (root bypasses permissions)."""
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: False if mode & os.W_OK else real(p, mode))
+    res = cli_inprocess("run", HS, "-o", tmp_path / "out.h5")
+    assert res.returncode == 2, res.stderr
+    assert f"{tmp_path}: the output directory is not writable" in res.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_full_disk_is_refused_before_the_run(tmp_path, monkeypatch):
+    def full(path):
+        return Usage(10**9, 10**9 - 1000, 1000)
+
+    monkeypatch.setattr(shutil, "disk_usage", full)
+    res = cli_inprocess("run", HS, "-o", tmp_path / "out.h5")
+    assert res.returncode == 2, res.stderr
+    assert f"{tmp_path}: only 0.00 MiB free on its disk" in res.stderr
+    assert "disk full" in res.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_write_failure_during_a_run_is_reported(tmp_path, monkeypatch):
+    out = tmp_path / "w.h5"
+    with SnapshotWriter(out, load_case(HS).to_json(), {}, fields=STATE_FIELDS) as w:
+        w.write(0.0, 0, 0.1, {s.name: np.float64(1.0) for s in STATE_FIELDS})
+
+        def no_space(dataset):
+            raise OSError(28, "No space left on device")
+
+        monkeypatch.setattr(h5py.Dataset, "flush", no_space)
+        with pytest.raises(InputError, match="cannot write the snapshot at t = 0.1 s .*No space"):
+            w.write(0.1, 1, 0.1, {s.name: np.float64(1.0) for s in STATE_FIELDS})
+    monkeypatch.undo()
+    assert open_snapshots(out).sizes["time"] == 1
+    assert not lock_path(out).exists()
+
+
+# --- studies ------------------------------------------------------------------------------
+
+
+def write_study(path: Path, nus, wall: float) -> Path:
+    path.write_text(f'[study]\nbase = "{CELL}"\nprogress = 0\n[set]\n"grid.ny" = 40\n'
+                    f'"run.steady_tol" = 0.0\n"run.t_end" = 5.0\n"run.dt_max" = 0.002\n'
+                    f'"output.every" = 0.001\n"run.max_wall_time" = {wall}\n'
+                    f'[vary]\n"flow.nu" = {list(nus)}\n')
+    return path
+
+
+def start_study(study, out, workers):
+    return subprocess.Popen([sys.executable, "-m", "granular_fv", "study", str(study), "-o",
+                             str(out), "--workers", str(workers), "-q"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            text = stat.read_text()
+        except OSError:
+            continue
+        if int(text[text.rindex(")") + 2:].split()[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def ended(pid: int) -> bool:
+    """The process is gone (or a zombie that only waits to be reaped)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True
+    return text[text.rindex(")") + 2:].split()[0] in "ZX"
+
+
+def test_second_study_on_a_directory_is_refused(tmp_path):
+    study = write_study(tmp_path / "s.toml", [0.3, 0.4], wall=6.0)
+    out = tmp_path / "out"
+    first = start_study(study, out, workers=1)
+    try:
+        wait_for(lambda: list((out / "points").glob("*.h5.lock")), first, "first study")
+        res = cli_inprocess("study", study, "-o", out, "--workers", "1", "-q")
+        assert res.returncode == 2, res.stderr
+        assert f"{out}: in use: another study (pid {first.pid} on host" in res.stderr
+        assert "choose another directory (-o)" in res.stderr
+        assert first.poll() is None
+    finally:
+        first.kill()
+        finish(first)
+    assert (out / "study.lock").exists()  # left by the killed study: stale now
+    assert writer_of(out / "study") is None  # (the lock file of "study" is study.lock)
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_killed_study_leaves_no_worker_behind(tmp_path):
+    study = write_study(tmp_path / "s.toml", [0.3, 0.35, 0.4, 0.45], wall=60.0)
+    out = tmp_path / "out"
+    coordinator = start_study(study, out, workers=2)
+    try:
+        wait_for(lambda: len(list((out / "points").glob("*.h5.lock"))) >= 2, coordinator,
+                 "two points running")
+        workers = children(coordinator.pid)
+        assert len(workers) >= 2, workers
+    finally:
+        os.kill(coordinator.pid, signal.SIGKILL)
+        finish(coordinator)
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline and not all(ended(p) for p in workers):
+        time.sleep(0.1)
+    assert all(ended(p) for p in workers), [p for p in workers if not ended(p)]
