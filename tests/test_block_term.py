@@ -123,7 +123,10 @@ def test_shear_cell_system_matches_fipy_terms():
         systems[assembly] = (term.linear_system(engine.q.old.value, 1e-3)
                              if assembly == "block" else fipy_system(term, engine.q, 1e-3))
     (m1, b1), (m2, b2) = systems["block"], systems["terms"]
-    assert m1.nnz == m2.nnz
+    # the same pattern: FiPy's sum of terms can leave round-off (~1e-19 of the largest
+    # entry) where couplings cancel, which the block assembly computes as exact zeros
+    size = abs(m2).max()
+    assert np.sum(np.abs(m1.data) > 1e-14 * size) == np.sum(np.abs(m2.data) > 1e-14 * size)
     assert abs(m1 - m2).max() < 1e-14 * abs(m2).max()
     assert np.max(np.abs(b1 - b2)) < 1e-14 * np.max(np.abs(b2))
 

@@ -160,6 +160,8 @@ def test_johnson_jackson_cell(tmp_path):
     sim.engine.set_state(np.array([final[n].values for n in FIELDS + ("dpdy",)]))
     tau = sim.engine.face_shear_stress(sim.engine.state)
     assert np.max(np.abs(tau / tau.mean() - 1)) < 1e-7
+    # the written cell tau is the discrete flux's, uniform too, the wall cells included
+    assert np.max(np.abs(final["tau"].values / tau.mean() - 1)) < 1e-7
     # v_y balances the O(dy^2) pressure-smoothing mass flux only: small against U
     assert np.max(np.abs(final["vy"].values)) < 1e-3 * u_half
     # wall quantities: the grains lag the walls symmetrically, the wall shear stress is the

@@ -21,10 +21,13 @@ The Johnson & Jackson (1987) closures (:mod:`granular_fv.physics.walls`):
 * traction on the flow  ``= C (U_w - v_w)``,
 * energy flux into the flow ``= C |v_w - U_w|^2 - D T^(3/2)``,
 
-with the wall-face velocity v_w eliminated through the half-cell viscous
-conductance K/(dy/2): ``C (v_w - U_w) = K (v_P - v_w)/(dy/2)``, so the traction
-is ``C_eff (U_w - v_P)`` with ``1/C_eff = 1/C + (dy/2)/K``.  nu, g0 and T are
-taken in the wall cell.
+evaluated with wall-face values, so that the walls are second-order accurate:
+nu_w and T_w are extrapolated from the wall cell P and its neighbour N,
+``q_w = (3 q_P - q_N)/2`` (:func:`wall_face_value`), and the wall-face velocity v_w
+follows from the traction balance with the second-order one-sided gradient through
+w, P and N, ``K (9 v_P - v_N - 8 v_w)/(3 dy) = C (v_w - U_w)`` (the inward normal
+derivative).  The dependence on the neighbour's state is lagged in the Newton
+matrix (the wall cell's is linearised).
 """
 
 from __future__ import annotations
@@ -34,12 +37,16 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from granular_fv.numerics.fields import A_ROWS, NU, TEMP, VX, VY
+from granular_fv.physics import closures
 from granular_fv.physics.material import Material
 from granular_fv.physics.tensors import ISOTROPIC
 from granular_fv.physics.walls import wall_dissipation_coefficient, wall_friction_coefficient
 
 #: Fields in which the wall closures are linearised (Newton) in the wall cells.
 WALL_NEWTON_COLUMNS = (NU, VX, TEMP) + tuple(range(A_ROWS.start, A_ROWS.stop))
+#: Fields of the wall cell's neighbour in which they are linearised too (the wall-face values
+#: are extrapolated and the one-sided wall gradients run through the neighbour).
+NEIGHBOUR_NEWTON_COLUMNS = (NU, VX, TEMP)
 
 
 @dataclass(frozen=True)
@@ -70,6 +77,7 @@ class WallClosures:
     momentum_explicit: np.ndarray  # [N/m^3]
     energy_implicit: np.ndarray  # coefficient of T in the wall cell [kg/(m^3 s)]
     energy_explicit: np.ndarray  # [W/m^3]
+    face_temperature: np.ndarray  # T on the wall face [m^2/s^2]
 
     def momentum(self, wall_q):
         """Wall traction per unit volume for the wall-cell states (fields, ...)."""
@@ -125,32 +133,74 @@ class Wall:
         """C of the traction C (U_w - v_w) [kg/(m^2 s)]; zero unless Johnson-Jackson."""
         return 0.0
 
-    def closures(self, wall_q, k_wall, dy: float, m: Material) -> WallClosures:
-        """Closures for the wall-cell states ``wall_q`` (fields, ...); ``k_wall`` the
-        viscous coefficient K_xx = -d sigma_xy/d(dv_x/dy) on the wall face."""
-        shape = wall_q.shape[1:]
-        out = WallClosures(np.full(shape, np.nan), *(np.zeros(shape) for _ in range(5)))
+    def face_state(self, wall_q, neighbour_q, nu_c: float):
+        """(nu_w, T_w) on the wall face for the wall-cell states (fields, ...) and the
+        neighbour's state (fields,): Dirichlet T, or :func:`wall_face_value`."""
+        nu_w = wall_face_value(wall_q[NU], neighbour_q[NU], nu_c)
+        t_wall = self.dirichlet(TEMP)
+        temp_w = (wall_face_value(wall_q[TEMP], neighbour_q[TEMP]) if t_wall is None
+                  else np.full(np.shape(wall_q[TEMP]), t_wall))
+        return nu_w, temp_w
+
+    def energy_flux(self, nu_w, temp_w, slip, m: Material):
+        """Fluctuation energy into the flow through the wall [W/m^2] and its T_w-slope:
+        the Johnson-Jackson flux C slip^2 - D T_w^(3/2), or 0 (adiabatic, fixed T)."""
         c = self.condition
-        nu, temp, v = wall_q[NU], wall_q[TEMP], wall_q[VX]
+        if c.temperature != "johnson_jackson":
+            return 0.0 * temp_w, 0.0 * temp_w
+        friction = wall_friction_coefficient(nu_w, temp_w, c.specularity, m)
+        d = wall_dissipation_coefficient(nu_w, c.wall_restitution, m)
+        flux = friction * slip**2 - d * temp_w**1.5
+        return flux, 0.5 * friction * slip**2 / temp_w - 1.5 * d * np.sqrt(temp_w)
+
+    def closures(self, wall_q, neighbour_q, k_wall, dy: float, m: Material) -> WallClosures:
+        """Closures for the wall-cell states ``wall_q`` (fields, ...), the neighbour's
+        state ``neighbour_q`` (fields,); ``k_wall`` the viscous coefficient
+        K_xx = -d sigma_xy/d(dv_x/dy) on the wall face.
+
+        Without a Dirichlet T the wall temperature T_w solves the wall's energy balance
+        with the one-sided gradient, ``-kappa_w (9 T_P - T_N - 8 T_w)/(3 dy) = q(T_w)``
+        (q the energy flux into the flow; Newton from the extrapolated value), and v_w
+        the traction balance ``K (9 v_P - v_N - 8 v_w)/(3 dy) = C (v_w - U_w)``.
+        """
+        shape = wall_q.shape[1:]
+        out = WallClosures(np.full(shape, np.nan), *(np.zeros(shape) for _ in range(6)))
+        c = self.condition
+        nu_w, temp_w = self.face_state(wall_q, neighbour_q, m.nu_c)
         u_w = c.wall_velocity
-        if self.dirichlet(VX) is not None:
-            v_face = u_w
-        else:
-            friction = self.friction(nu, temp, m)
-            k = np.maximum(k_wall, 1e-300)
-            c_eff = friction * k / (k + 0.5 * dy * friction)
-            v_face = v - c_eff * (v - u_w) * 0.5 * dy / k
+        k = np.maximum(k_wall, 1e-300) / (3.0 * dy)
+        for _ in range(2):  # v_w and T_w depend on each other through C and the slip
+            if self.dirichlet(VX) is not None:
+                v_face, friction, a, b = u_w + 0.0 * temp_w, 0.0, 0.0, 0.0
+            else:  # v_w = a + b v_P
+                friction = self.friction(nu_w, temp_w, m)
+                a = (friction * u_w - k * neighbour_q[VX]) / (friction + 8.0 * k)
+                b = 9.0 * k / (friction + 8.0 * k)
+                v_face = a + b * wall_q[VX]
+            if self.dirichlet(TEMP) is None:
+                temp_w = self._wall_temperature(wall_q, neighbour_q, nu_w, temp_w,
+                                                v_face - u_w, dy, m)
+        out.face_temperature[...] = temp_w
+        if self.dirichlet(VX) is None:
             out.slip_face_velocity[...] = v_face
-            out.traction[...] = self.normal * c_eff * (u_w - v)
-            out.momentum_implicit[...] = -c_eff / dy
-            out.momentum_explicit[...] = c_eff * u_w / dy
-        if c.temperature == "johnson_jackson":
-            friction = wall_friction_coefficient(nu, temp, c.specularity, m)
-            d = wall_dissipation_coefficient(nu, c.wall_restitution, m)
-            slip = v_face - u_w
-            out.energy_explicit[...] = (friction * slip**2 + 0.5 * d * temp**1.5) / dy
-            out.energy_implicit[...] = -1.5 * d * np.sqrt(temp) / dy
+            out.traction[...] = self.normal * friction * (u_w - v_face)
+            out.momentum_implicit[...] = -friction * b / dy
+            out.momentum_explicit[...] = friction * (u_w - a) / dy
+        flux, _ = self.energy_flux(nu_w, temp_w, v_face - u_w, m)
+        out.energy_explicit[...] = flux / dy
         return out
+
+    def _wall_temperature(self, wall_q, neighbour_q, nu_w, temp_w, slip, dy, m, sweeps=4):
+        """T_w of ``-kappa_w (9 T_P - T_N - 8 T_w)/(3 dy) = q(T_w)`` (Newton, kappa_w at
+        the previous iterate), kept above half the extrapolated value."""
+        floor = 0.5 * temp_w
+        gradient = 9.0 * wall_q[TEMP] - neighbour_q[TEMP]
+        for _ in range(sweeps):
+            kappa = closures.conductivity(nu_w, temp_w, m) / (3.0 * dy)
+            flux, slope = self.energy_flux(nu_w, temp_w, slip, m)
+            residual = kappa * (gradient - 8.0 * temp_w) + flux
+            temp_w = np.maximum(temp_w - residual / (-8.0 * kappa + slope), floor)
+        return temp_w
 
 
 class NoSlipWall(Wall):
@@ -188,6 +238,15 @@ def make_boundary(condition: WallCondition, normal: float,
                   orientation_diffusion: bool = False) -> Wall:
     """The boundary object of a side's conditions."""
     return BOUNDARY_TYPES[condition.velocity](condition, normal, orientation_diffusion)
+
+
+def wall_face_value(cell, neighbour, upper: float | None = None):
+    """Second-order extrapolation to the wall face, (3 q_P - q_N)/2, kept within
+    [q_P/2, q_P + (upper - q_P)/2] (positive, and below ``upper`` for nu)."""
+    value = np.maximum(1.5 * cell - 0.5 * neighbour, 0.5 * cell)
+    if upper is not None:
+        value = np.minimum(value, cell + 0.5 * (upper - cell))
+    return value
 
 
 def stack_closures(per_side: list[WallClosures]) -> WallClosures:

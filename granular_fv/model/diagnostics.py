@@ -51,7 +51,7 @@ def wall_diagnostics(engine, q: np.ndarray, it) -> dict[str, np.ndarray]:
                                       for f, b in zip(faces, engine.boundaries, strict=True)]),
            "shear_stress": face_shear_stress(engine, q, it)[list(faces)],
            "normal_stress": np.zeros(2),
-           "temperature": qf[TEMP, list(faces)],
+           "temperature": it.wall.face_temperature.copy(),
            "energy_flux": np.zeros(2)}
     for side, (face, cell) in enumerate(zip(faces, cells, strict=True)):
         boundary = engine.boundaries[side]

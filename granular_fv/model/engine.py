@@ -40,6 +40,7 @@ import numpy as np
 
 from granular_fv.model import diagnostics, energy, gravity, mass, momentum, orientation, pressure
 from granular_fv.model.boundaries import (
+    NEIGHBOUR_NEWTON_COLUMNS,
     WALL_NEWTON_COLUMNS,
     WallCondition,
     make_boundary,
@@ -182,29 +183,39 @@ class Engine:
     # -- the discrete operator ----------------------------------------------
 
     def _wall_batch(self, q0):
-        """Wall-cell states (NF, 2, 1 + k): q0, then q0 + h in each of the k
-        WALL_NEWTON_COLUMNS (one-sided differences: the slopes only steer Newton).
+        """Wall-cell and neighbour states (NF, 2, 1 + k + kn): q0, then q0 + h in each of
+        the k WALL_NEWTON_COLUMNS of the wall cell, then in each of the kn
+        NEIGHBOUR_NEWTON_COLUMNS of its neighbour (one-sided differences: the slopes only
+        steer Newton).
 
-        Returns the batch and the steps h (k, 2) per column and wall.
+        Returns both batches and the steps h (k + kn, 2) per column and wall.
         """
-        wall_q = q0[:, list(self.geometry.wall_cells)]
-        batch = np.repeat(wall_q[:, :, None], 1 + len(WALL_NEWTON_COLUMNS), axis=2)
-        steps = np.empty((len(WALL_NEWTON_COLUMNS), 2))
-        for k, col in enumerate(WALL_NEWTON_COLUMNS):
-            steps[k] = 1e-7 * np.maximum(np.abs(wall_q[col]), 1e-3 * self._scale_hint[col])
-            batch[col, :, k + 1] += steps[k]
-        return batch, steps
+        n = self.geometry.n
+        cols = WALL_NEWTON_COLUMNS + NEIGHBOUR_NEWTON_COLUMNS
+        states = [q0[:, list(self.geometry.wall_cells)],
+                  q0[:, [1, n - 2]] if n > 1 else q0[:, [0, 0]]]
+        batches = [np.repeat(s[:, :, None], 1 + len(cols), axis=2) for s in states]
+        steps = np.empty((len(cols), 2))
+        for k, col in enumerate(cols):
+            which = 0 if k < len(WALL_NEWTON_COLUMNS) else 1
+            base = states[which][col]
+            steps[k] = 1e-7 * np.maximum(np.abs(base), 1e-3 * self._scale_hint[col])
+            batches[which][col, :, k + 1] += steps[k]
+        return batches[0], batches[1], steps
 
-    def _wall_closures(self, wall_q):
-        """Every boundary's closures for the wall-cell states wall_q (NF, 2, ...)."""
-        face_q = wall_q.copy()  # the wall faces carry the wall cells' state ...
-        for side, boundary in enumerate(self.boundaries):  # ... except Dirichlet data (T, A)
-            for row in (TEMP,) + tuple(range(A_ROWS.start, A_ROWS.stop)):
+    def _wall_closures(self, wall_q, neighbour_q):
+        """Every boundary's closures for the wall-cell states wall_q (NF, 2, ...) with the
+        neighbours' states neighbour_q (NF, 2)."""
+        face_q = wall_q.copy()  # the wall faces carry the wall cells' A ...
+        for side, boundary in enumerate(self.boundaries):  # ... or Dirichlet data
+            face_q[NU, side], face_q[TEMP, side] = boundary.face_state(
+                wall_q[:, side], neighbour_q[:, side], self.material.nu_c)
+            for row in range(A_ROWS.start, A_ROWS.stop):
                 if boundary.dirichlet(row) is not None:
                     face_q[row, side] = boundary.dirichlet(row)
         k_wall = self.viscous.coefficients(face_q[NU], face_q[TEMP], face_q[A_ROWS])[0, 0]
-        return stack_closures([b.closures(wall_q[:, side], k_wall[side], self.geometry.dy,
-                                          self.material)
+        return stack_closures([b.closures(wall_q[:, side], neighbour_q[:, side], k_wall[side],
+                                          self.geometry.dy, self.material)
                                for side, b in enumerate(self.boundaries)])
 
     def assemble(self, q0: np.ndarray, t_new: float, dt: float | None = None) -> Iterate:
@@ -214,11 +225,14 @@ class Engine:
         cell quantities of the exact discrete operator at q0 (diagnostics use it).
         """
         m = self.material
-        batch, steps = self._wall_batch(q0)
-        wall_batch = self._wall_closures(batch)
+        batch, neighbours, steps = self._wall_batch(q0)
+        wall_batch = self._wall_closures(batch, neighbours)
         wall = wall_batch.select(0)
         slip = wall_batch.slip_face_velocity  # d v_w / d q at Johnson-Jackson walls
-        self.reconstruction.slip_slopes = np.nan_to_num((slip[:, 1:] - slip[:, :1]).T / steps)
+        slopes = np.nan_to_num((slip[:, 1:] - slip[:, :1]).T / steps)
+        k = len(WALL_NEWTON_COLUMNS)
+        self.reconstruction.slip_slopes = slopes[:k]
+        self.reconstruction.neighbour_slip_slopes = slopes[k:]
         qf = self.reconstruction.face_state(q0, slip=wall.slip_face_velocity)
         face_closures = closures.kinetic_coefficients(qf[NU], qf[TEMP], m, slopes=True)
         it = Iterate(q0=q0, old=self.q.old.value, dt=dt, t_new=t_new, face=qf,

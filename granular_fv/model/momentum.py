@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from granular_fv.model.boundaries import WALL_NEWTON_COLUMNS
+from granular_fv.model.boundaries import NEIGHBOUR_NEWTON_COLUMNS, WALL_NEWTON_COLUMNS
 from granular_fv.model.pressure import add_pressure_gradient
 from granular_fv.numerics.fields import NU, VELOCITY_ROWS, VX, VY
 
@@ -70,9 +70,20 @@ def add_momentum(engine, system, it) -> None:
 
 
 def add_wall_sources(engine, system, it, row, total) -> None:
-    """Wall-cell sources ``total`` (sides, 1 + k) of ``row``: the value at q0 and Newton in
-    the wall cell's nu, v_x, T and A by one-sided differences of the batch."""
-    for side, cell in enumerate(engine.geometry.wall_cells):
+    """Wall-cell sources ``total`` (sides, 1 + k + kn) of ``row``: the value at q0 and
+    Newton in the wall cell's nu, v_x, T and A and in its neighbour's nu, v_x and T, by
+    one-sided differences of the batch (the neighbour's as one-sided face couplings)."""
+    g, k = engine.geometry, len(WALL_NEWTON_COLUMNS)
+    pairs = {col: [np.zeros(g.n_faces), np.zeros(g.n_faces)] for col in NEIGHBOUR_NEWTON_COLUMNS}
+    for side, cell in enumerate(g.wall_cells):
         system.source[row, cell] += total[side, 0]
         slopes = (total[side, 1:] - total[side, 0]) / it.wall_steps[:, side]
-        system.local_couplings(row, list(WALL_NEWTON_COLUMNS), slopes, it.q0, cell)
+        system.local_couplings(row, list(WALL_NEWTON_COLUMNS), slopes[:k], it.q0, cell)
+        if g.n < 3:
+            continue
+        face = (1, g.n - 1)[side]  # wall cell 0 <- cell 1 (alpha); n-1 <- n-2 (beta)
+        for j, col in enumerate(NEIGHBOUR_NEWTON_COLUMNS):
+            pairs[col][side][face] = -slopes[k + j]  # a right-hand-side source
+    if g.n >= 3:
+        for col, (alpha, beta) in pairs.items():
+            system.face_pair_coupling(row, col, alpha, beta, it.q0)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from granular_fv.model.boundaries import WALL_NEWTON_COLUMNS
+from granular_fv.model.boundaries import NEIGHBOUR_NEWTON_COLUMNS, WALL_NEWTON_COLUMNS
 from granular_fv.numerics.fields import NF, VELOCITY_AXIS, VELOCITY_ROWS, VX
 
 #: The mesh coordinate is the physical y (docs/physics.md section 1).
@@ -31,6 +31,9 @@ class Reconstruction:
         self.boundaries = tuple(boundaries)
         # d v_w/d q_col (WALL_NEWTON_COLUMNS, sides) in the wall cells, refreshed each sweep
         self.slip_slopes = np.zeros((len(WALL_NEWTON_COLUMNS), len(self.boundaries)))
+        # the same in the neighbour's NEIGHBOUR_NEWTON_COLUMNS
+        self.neighbour_slip_slopes = np.zeros((len(NEIGHBOUR_NEWTON_COLUMNS),
+                                               len(self.boundaries)))
 
     def face_state(self, q: np.ndarray, slip: np.ndarray | None = None) -> np.ndarray:
         """Face values of all fields (NF, faces): averages, Dirichlet data on walls,
@@ -84,9 +87,11 @@ class Reconstruction:
         sign, dy = (1.0, -1.0)[side], self.geometry.dy
         if row == VX and self.boundaries[side].zero_shear_gradient:
             return -sign / (2.0 * dy), sign / (2.0 * dy)
-        # (-4 v_w + 3 v_P + v_N)/(3 dy); at a Johnson-Jackson wall v_w follows v_P
+        # (-4 v_w + 3 v_P + v_N)/(3 dy); at a Johnson-Jackson wall v_w follows v_P and v_N
         slip = self.slip_slopes[WALL_NEWTON_COLUMNS.index(VX), side] if row == VX else 0.0
-        return sign * (3.0 - 4.0 * slip) / (3.0 * dy), sign / (3.0 * dy)
+        slip_nb = (self.neighbour_slip_slopes[NEIGHBOUR_NEWTON_COLUMNS.index(VX), side]
+                   if row == VX else 0.0)
+        return sign * (3.0 - 4.0 * slip) / (3.0 * dy), sign * (1.0 - 4.0 * slip_nb) / (3.0 * dy)
 
     def gradient_coupling(self, system, row, col, slope, q0) -> None:
         """Make ``slope * d q_col/dy`` in equation(s) ``row`` implicit, keeping its value.
@@ -123,4 +128,11 @@ class Reconstruction:
                 d_grad = sign * (-4.0 / (3.0 * g.dy)) * self.slip_slopes[others, side]
                 system.local_couplings(row, [WALL_NEWTON_COLUMNS[k] for k in others],
                                        np.multiply.outer(slope[..., cell], d_grad), q0, cell)
+                for j, c in enumerate(NEIGHBOUR_NEWTON_COLUMNS):  # v_w through the neighbour
+                    if c == VX:
+                        continue  # in the neighbour weight d_nb
+                    pair = [np.zeros(np.shape(slope_f)), np.zeros(np.shape(slope_f))]
+                    pair[side][..., face] = -slope[..., cell] * sign * (
+                        -4.0 / (3.0 * g.dy)) * self.neighbour_slip_slopes[j, side]
+                    system.face_pair_coupling(row, c, pair[0], pair[1], q0)
         system.face_pair_coupling(row, col, alpha, beta, q0)

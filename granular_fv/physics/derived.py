@@ -12,12 +12,14 @@ from granular_fv.physics.tensors import kinematics, unpack_orientation
 
 
 def derived_fields(nu, temperature, a_components, velocity_gradient, material: Material,
-                   shear_rate: float) -> dict[str, np.ndarray]:
+                   shear_rate: float, shear_stress=None) -> dict[str, np.ndarray]:
     """Derived quantities at every point.
 
     ``nu`` and ``temperature`` [m^2/s^2] have shape (...); ``a_components``
     (..., 5); ``velocity_gradient`` L (..., 3, 3) [1/s]; ``shear_rate`` is the
-    imposed or nominal gamma_dot [1/s] used for the dimensionless outputs.
+    imposed or nominal gamma_dot [1/s] used for the dimensionless outputs;
+    ``shear_stress``, when given, is the tau [Pa] to report (a finite-volume
+    solution's, from its discrete momentum fluxes) instead of -sigma_xy of L.
     """
     m = material
     nu = np.asarray(nu, dtype=float)
@@ -27,7 +29,7 @@ def derived_fields(nu, temperature, a_components, velocity_gradient, material: M
     p = closures.pressure(nu, temperature, m)
     sigma = stress(d, a, p, closures.shear_viscosity(nu, temperature, m),
                    closures.bulk_viscosity(nu, temperature, m), m.alpha)
-    tau = -sigma[..., 0, 1]
+    tau = -sigma[..., 0, 1] if shear_stress is None else np.asarray(shear_stress, dtype=float)
     s, _, theta = alignment(a)
     stress_scale = m.density * (m.diameter * shear_rate) ** 2
     return {

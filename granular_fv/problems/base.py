@@ -103,8 +103,9 @@ class EngineModel:
         e = self.engine
         it = e.assemble(q, t)
         out = {name: q[k] for k, name in enumerate(ENGINE_FIELDS)}
+        tau_faces = e.face_shear_stress(q, it)  # the discrete x-momentum fluxes
         out.update(derived_fields(q[NU], q[TEMP], q[A_ROWS].T, it.grad, e.material,
-                                  self.shear_rate))
+                                  self.shear_rate, 0.5 * (tau_faces[:-1] + tau_faces[1:])))
         negative = out["production"] < 0
         if np.any(negative):  # possible for alpha > 1/2 in extension-dominated flow
             y = e.geometry.y[negative]
