@@ -271,3 +271,22 @@ def test_restart_at_t_end_has_nothing_to_do(good, tmp_path):
         assert "end_time at t = 0.3 s after 30 steps" in res.stdout
     assert path.read_bytes() == before
     assert not lock_path(path).exists()
+
+
+def test_restart_from_an_inadmissible_last_state_is_refused(good, tmp_path):
+    path = copy(good, tmp_path)
+    with h5py.File(path, "r+") as f:
+        f["fields/T"][-1] = -1.0  # finite, but no granular temperature
+    assert_refused(path, "damaged snapshot file: its last state cannot be restarted from",
+                   which=("restart",))
+
+
+def test_restart_of_a_direct_steady_solve_is_refused(tmp_path):
+    path = tmp_path / "steady.h5"
+    assert cli_inprocess("run", CASE, "-o", path, "--set", 'run.method="steady"').returncode == 0
+    before = path.read_bytes()
+    for method in ("steady", "transient"):
+        res = cli_inprocess("run", CASE, "--restart", path, "--set", f'run.method="{method}"')
+        assert res.returncode == 2, res.stderr
+        assert "is not a time loop to continue; pass --overwrite" in res.stderr
+    assert path.read_bytes() == before

@@ -129,6 +129,9 @@ def run(case: Case, output=None, *, overwrite: bool = False, restart: bool = Fal
 def _run_locked(case: Case, path: Path, lock: FileLock, restart: bool, quiet: bool):
     problem = problem_for(case)
     direct = problem.direct_solution(path)
+    if restart and (direct is not None or read_last(path)["dt_next"] <= 0):
+        raise InputError(f"{path}: a direct steady solve (run.method = \"steady\") is not a "
+                         f"time loop to continue; pass --overwrite instead of --restart")
     if direct is not None:
         with SnapshotWriter(path, case.to_json(), problem.grid, walls=problem.wall_fields,
                             extra_attrs=problem.file_attrs, lock=lock) as w:
