@@ -350,6 +350,15 @@ def flags_cleared_view(path, sb: dict) -> io.RawIOBase:
     return _FlagsClearedView(path, bytes(head))
 
 
+def unreadable(path: Path) -> str | None:
+    """Why ``path`` cannot be a snapshot file to read before opening it, or None."""
+    if not path.is_file():
+        return "not a file" if path.exists() else "no such file"
+    if not os.access(path, os.R_OK):
+        return "cannot read it (permission denied)"
+    return "damaged snapshot file: the file is empty" if path.stat().st_size == 0 else None
+
+
 def open_hdf5(path: Path, live: bool) -> tuple[h5py.File, io.RawIOBase | None]:
     """(h5py file, view to close after it, or None) for reading ``path``: SWMR only while
     a live writer (``live``) has it open.  Raises ValueError (or h5py's error) for a

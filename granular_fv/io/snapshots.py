@@ -34,7 +34,7 @@ import numpy as np
 
 from granular_fv.errors import InputError
 from granular_fv.io.case import CaseError, case_from_json
-from granular_fv.io.locks import FileLock, lock_path, open_hdf5, superblock, writer_of
+from granular_fv.io.locks import FileLock, lock_path, open_hdf5, superblock, unreadable, writer_of
 from granular_fv.version import __version__
 
 log = logging.getLogger(__name__)
@@ -261,10 +261,8 @@ def _reading(path, live: bool | None = None):
     asked of its lock file).  What h5py raises on reading a damaged file becomes
     :class:`SnapshotFileError`."""
     path = Path(path)
-    if not path.is_file():
-        raise SnapshotFileError(f"{path}: {'not a file' if path.exists() else 'no such file'}")
-    if path.stat().st_size == 0:
-        raise _damaged(path, "the file is empty")
+    if (problem := unreadable(path)) is not None:
+        raise SnapshotFileError(f"{path}: {problem}")
     writer = writer_of(path) if live is None else None
     live = writer is not None if live is None else live
     f = view = None
