@@ -7,11 +7,16 @@ energy row against the pointwise law and its Newton slopes, the shear cell again
 homogeneous solve, the case keys, and the tables of phi and psi (section 5).
 """
 
+import json
+from pathlib import Path
+
 import numpy as np
+import pandas as pd
 import pytest
-from helpers import CASES
+from helpers import CASES, cli_inprocess
 
 from granular_fv import load_case, run
+from granular_fv.io.case import overrides_from_file
 from granular_fv.io.values import CaseError
 from granular_fv.model.engine import Engine
 from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NF, NU, TEMP
@@ -30,7 +35,8 @@ from granular_fv.physics.orientation import (
     relaxation_parameter_fit,
 )
 from granular_fv.physics.tensors import unpack_orientation
-from granular_fv.problems.homogeneous_shear import HomogeneousShear
+from granular_fv.problems.homogeneous_shear import HomogeneousShear, HomogeneousShearProblem
+from granular_fv.workflows.fit_data import read_measurements
 from granular_fv.workflows.manufactured import (
     VERIFICATION_GRAVITY,
     VERIFICATION_MATERIAL,
@@ -280,3 +286,89 @@ def test_case_tables_and_coefficients(tmp_path):
         load_case(CASES / "shear_cell.toml", {"orientation.phi": [[0.3, 0.6, 0.7]]})
     cell = load_case(CASES / "shear_cell.toml", {"orientation.phi": [[0.6, 0.7]]})
     assert cell.orientation_model().alignment(0.6) == 0.7
+
+
+# --- calibration on the measured rods (tests/data/dem_rods_shear.csv) ----------------------
+
+DATA = Path(__file__).resolve().parent / "data" / "dem_rods_shear.csv"
+#: The acceptance of the calibrated product in balance mode against the measured rows.
+TOLERANCE = {"Tstar": 0.10, "S": 0.05, "theta": 3.0, "viscosity_star": 0.20}
+
+
+@pytest.fixture(scope="module")
+def calibration(tmp_path_factory):
+    """``granular-fv fit`` of the measured rods: phi, psi per (r_g, nu), alpha, the closure,
+    leave-one-out; returns the output directory."""
+    out = tmp_path_factory.mktemp("fit")
+    proc = cli_inprocess("fit", DATA, "--per", "r_g,nu", "--dissipation", "shape", "-o", out,
+                         "--no-plots")
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def balance_run(parameters, row, closure=True):
+    """The steady homogeneous case in balance mode at a measured row's nu, r_g and e_n, with
+    the calibrated parameters merged as granular-fv run --set-file does."""
+    overrides = {**overrides_from_file(parameters), "material.aspect_ratio": row["r_g"],
+                 "flow.nu": row["nu"], "material.restitution": row["e_n"],
+                 "run.method": "steady"}
+    if not closure:
+        overrides["temperature.dissipation"] = "sphere"
+    case = load_case(CASES / "homogeneous_shear.toml", overrides)
+    solver = HomogeneousShearProblem(case).solver()
+    return {k: float(v) for k, v in solver.diagnostics(*solver.steady_state()).items()}
+
+
+def test_calibrated_balance_mode_reproduces_the_measured_rows(calibration):
+    """After calibration, every measured row is reproduced with no measured T: T* within
+    10 %, S within 0.05, theta within 3 degrees, the viscosity within 20 %; without the
+    energy closure (same phi, psi, alpha) T* is 1.5-3 times too high."""
+    rows = read_measurements(DATA)
+    parameters = calibration / "parameters.toml"
+    for _, row in rows.iterrows():
+        got = balance_run(parameters, row)
+        assert abs(got["Tstar"] / row["Tstar"] - 1) < TOLERANCE["Tstar"], (row, got)
+        assert abs(got["S"] - row["S"]) < TOLERANCE["S"], (row, got)
+        assert abs(got["theta"] - row["theta"]) < TOLERANCE["theta"], (row, got)
+        assert abs(got["viscosity_star"] / row["viscosity_star"] - 1) \
+            < TOLERANCE["viscosity_star"], (row, got)
+        assert got["production"] == pytest.approx(got["dissipation"], rel=1e-9)
+        sphere = balance_run(parameters, row, closure=False)
+        assert 1.5 < sphere["Tstar"] / row["Tstar"] < 3.0
+
+
+def test_calibration_outputs_and_leave_one_out(calibration):
+    """The fragment sets alpha (<= 1), nu_c, the tables and the closure; the reported
+    balance-mode residuals are those of the runs; leave-one-out is written for every row."""
+    text = (calibration / "parameters.toml").read_text()
+    fragment = overrides_from_file(calibration / "parameters.toml")
+    assert set(fragment) == {"material.alpha", "material.nu_c", "orientation.phi",
+                             "orientation.psi", "temperature.dissipation"}
+    assert fragment["material.alpha"] <= 1.0 and len(fragment["orientation.psi"]) == 6
+    c, k, b_g, b_s = fragment["temperature.dissipation"]
+    assert c > 0 and k > 0 and b_g > 0 and b_s == 0.0
+    assert "--set-file" in text
+    fitted = json.loads((calibration / "parameters.json").read_text())
+    assert fitted["stats"]["energy"]["reduced_chi2"] > 0
+    loo = pd.read_csv(calibration / "leave_one_out.csv")
+    assert len(loo) == 6 and not loo.filter(like="_error").isna().any().any()
+    assert np.max(np.abs(loo["Tstar_balance_error"])) < 0.15
+    rows = pd.read_csv(calibration / "rows.csv")
+    assert np.max(np.abs(rows["Tstar_balance_residual"])) < 0.03
+
+
+def test_set_file_merges_a_fragment(tmp_path, calibration):
+    """--set-file applies the fragment's keys, --set comes last; a bad fragment names itself."""
+    out = tmp_path / "run.h5"
+    proc = cli_inprocess("run", CASES / "homogeneous_shear.toml", "--set-file",
+                         calibration / "parameters.toml", "--set", "material.aspect_ratio=0.5",
+                         "--set", "flow.nu=0.4", "--set", "run.method=\"steady\"", "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "Tstar = 0.61" in proc.stdout  # measured 0.6147
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[temperature]\ndisipation = [1.0]\n")
+    proc = cli_inprocess("run", CASES / "homogeneous_shear.toml", "--set-file", bad, "-o",
+                         tmp_path / "x.h5")
+    assert proc.returncode == 2 and "bad.toml" in proc.stderr and "dissipation" in proc.stderr
+    with pytest.raises(CaseError, match="no such parameter file"):
+        overrides_from_file(tmp_path / "missing.toml")

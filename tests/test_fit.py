@@ -86,9 +86,14 @@ def _z_scores(result):
     return np.array(z)
 
 
-def test_constant_form_recovers_known_parameters_within_uncertainty():
-    z = np.concatenate([_z_scores(fit_measurements(_constant_data(seed)))
-                        for seed in (11, 12, 13)])
+def test_constant_form_recovers_known_parameters_within_uncertainty(caplog):
+    results = [fit_measurements(_constant_data(seed)) for seed in (11, 12, 13)]
+    z = np.concatenate([_z_scores(r) for r in results])
+    # the diagnostics stay silent on a form that fits: no warning, reduced chi2 ~ 1/4
+    # (noise 0.005, 0.5 deg, 1 % against the default scales 0.01, 1 deg, 2 %)
+    assert not caplog.records and all(r.warnings == [] for r in results)
+    for r in results:
+        assert all(0.05 < s["reduced_chi2"] < 0.6 for s in r.stats.values()), r.stats
     assert np.all(np.abs(z) < 3.0), z
     # the reported uncertainties match the actual scatter (neither far too small nor
     # inflated, which would make the 3-sigma check empty)
@@ -128,7 +133,10 @@ def test_letter_form_through_the_cli(tmp_path):
                "--fix", "a4_oblate=0.05")
     assert proc.returncode == 0, proc.stderr
     assert "b2 = " in proc.stdout and "+/-" in proc.stdout
-    fitted = json.loads((tmp_path / "fit" / "parameters.json").read_text())["parameters"]
+    assert "WARNING" not in proc.stdout + proc.stderr and "reduced chi2 = 0." in proc.stdout
+    report = json.loads((tmp_path / "fit" / "parameters.json").read_text())
+    assert report["warnings"] == [] and "leave_one_out" not in report  # 64 rows: no LOO
+    fitted = report["parameters"]
     truth = {"a2_prolate": pro[1], "a3_prolate": pro[2], "a2_oblate": obl[1],
              "a3_oblate": obl[2], "b1": b[0], "b2": b[1], "b3": b[2], "alpha": 0.9}
     for name, true in truth.items():
@@ -171,3 +179,57 @@ def test_invalid_rows_are_rejected_with_row_and_column(tmp_path):
     path.write_text("nu,r_g,S,theta\n0.3,0.2,0.1,10\n")
     proc = cli("fit", path, "-o", tmp_path / "fit")
     assert proc.returncode == 2 and "missing column 'Tstar'" in proc.stderr
+
+
+# --- diagnostics on the measured rods (tests/data/dem_rods_shear.csv) ---------------------
+
+DEM = ROOT / "tests" / "data" / "dem_rods_shear.csv"
+
+
+def test_degenerate_letter_form_is_reported_with_what_to_fix():
+    """Two shapes cannot determine the four a's of phi(r_g): the fit names the parameters at
+    their bounds and with uncertainties above their values, and says which to fix."""
+    result = fit_measurements(read_measurements(DEM), form="letter", quiet=True)
+    text = "\n".join(result.warnings)
+    assert "fix 2 of them (--fix a1_prolate=0.75,a4_prolate=0.05)" in text
+    for name, bound in (("a2_prolate", "upper bound 100"), ("a3_prolate", "lower bound 0.05"),
+                        ("a4_prolate", "upper bound 5")):
+        line = next(w for w in result.warnings if f": {name} = " in w)
+        assert bound in line and "uncertainty exceeds the value" in line and "--fix" in line
+    assert "almost perfectly correlated" in text
+    assert "cannot reproduce S and theta within the errors of S and theta" in text
+    held = fit_measurements(read_measurements(DEM), form="letter", quiet=True,
+                            fixed={"a1_prolate": 0.75, "a4_prolate": 0.05})
+    assert "fix 2 of them" not in "\n".join(held.warnings)
+    bounds = [w.split(":")[1] for w in held.warnings if "bound" in w]
+    assert bounds == [" a3_prolate = 0.05 +/- 0.65"]  # phi(1/3) ~ phi(1/2): a3 -> its bound
+    held = fit_measurements(read_measurements(DEM), form="letter", quiet=True,
+                            fixed={"a1_prolate": 0.75, "a4_prolate": 0.05, "a3_prolate": 1.4})
+    assert not any("bound" in w or "correlated" in w for w in held.warnings)
+
+
+def test_constant_form_that_cannot_fit_is_reported_and_alpha_respects_eq7():
+    """One phi, psi per shape: chi2 = 5110 for 4 degrees of freedom is said in words; alpha
+    stops at its bound 1 of Eq. 7 and the report says what the stress alone would give."""
+    result = fit_measurements(read_measurements(DEM), quiet=True)
+    group = result.stats["r_g=0.333333"]
+    assert group["chi2"] == pytest.approx(5110, rel=1e-3) and group["dof"] == 4
+    assert group["reduced_chi2"] == pytest.approx(5110 / 4, rel=1e-3)
+    text = "\n".join(result.warnings)
+    assert "group r_g=0.333333: the model form cannot reproduce S and theta" in text
+    assert result["alpha"].value == 1.0
+    assert "alpha: at its bound alpha = 1 of Eq. 7" in text and "alpha = 1.199" in text
+
+
+def test_leave_one_out_predicts_each_row_from_the_others():
+    """Leave-one-out with the constant form per r_g: one refit per row, each row predicted
+    by the fit to the other two rows of its shape."""
+    data = read_measurements(DEM)
+    loo = fit.leave_one_out(data, fit_alpha=True)
+    assert list(loo["row"]) == [1, 2, 3, 4, 5, 6]
+    drop = fit_measurements(data.drop(index=0), quiet=True)
+    phi, psi = drop["phi[r_g=0.333333]"].value, drop["psi[r_g=0.333333]"].value
+    s, theta, _ = fit.predicted_alignment([phi], [psi], [data.loc[0, "Tstar"]])
+    assert loo.loc[0, "S_error"] == pytest.approx(s[0] - data.loc[0, "S"], abs=1e-12)
+    assert loo.loc[0, "theta_error"] == pytest.approx(theta[0] - data.loc[0, "theta"],
+                                                      abs=1e-9)

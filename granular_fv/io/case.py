@@ -66,6 +66,23 @@ def read_toml(path: Path, what: str = "case") -> dict:
         raise CaseError(f"{path}: not valid TOML: {err}") from None
 
 
+def overrides_from_file(path: str | Path) -> dict[str, Any]:
+    """The keys of a TOML fragment (sections and keys as in a case file, e.g. the
+    parameters.toml written by ``granular-fv fit``) as ``{"section.key": value}``
+    overrides, in the file's order (``granular-fv run CASE --set-file FILE``).  Unknown
+    sections or keys are a CaseError naming the file."""
+    raw = read_toml(Path(path), "parameter")
+    _Input.read(raw, str(path))  # sections and key names checked, messages name the file
+    out = {}
+    for section, table in raw.items():
+        for k, v in table.items():
+            if section == "boundaries":
+                out.update({f"boundaries.{k}.{bk}": bv for bk, bv in v.items()})
+            else:
+                out[f"{section}.{k}"] = v
+    return out
+
+
 def load_case(path: str | Path, overrides: dict[str, Any] | list[str] | None = None) -> Case:
     """Read, override and validate a TOML case file."""
     if isinstance(overrides, list):

@@ -99,6 +99,8 @@ def rates(q, dq, flux_divergence, m: Material, orientation: OrientationParameter
     grad = velocity_gradient(dq)
     a = unpack_orientation(np.moveaxis(q[A_ROWS], 0, -1))
     phi = orientation.alignment(m.aspect_ratio, nu)
+    if np.ndim(phi):  # tabulated per (nu, r_g): one value per point
+        phi = np.asarray(phi)[..., None, None]
     psi = orientation.relaxation(nu, m.aspect_ratio)
     out = np.empty(q.shape)
     out[NU] = -(dq[NU] * vy + nu * dq[VY])

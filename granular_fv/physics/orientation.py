@@ -268,14 +268,13 @@ def orientation_rate(a, velocity_gradient, temperature, diameter, phi, psi):
 
     (the Jaumann form of the letter rearranged).  ``a`` and
     ``velocity_gradient`` are (..., 3, 3); temperature [m^2/s^2] and psi are
-    broadcast over the leading axes (phi too: one value per point, or one for all);
+    broadcast over the leading axes (phi too: a scalar, or shaped (..., 1, 1));
     diameter [m].  The rate is traceless
     whenever tr A = 1.
     """
     a = np.asarray(a, dtype=float)
     d_, w = kinematics(velocity_gradient)
     ad = double_dot(a, d_)[..., None, None]
-    phi = np.asarray(phi, dtype=float)[..., None, None]
     relax = (np.asarray(psi) * np.sqrt(temperature) / diameter)[..., None, None]
     return (
         w @ a

@@ -11,7 +11,13 @@ import logging
 import sys
 
 from granular_fv.errors import DivergenceError, InputError
-from granular_fv.io.case import CaseError, describe_keys, load_case, parse_override
+from granular_fv.io.case import (
+    CaseError,
+    describe_keys,
+    load_case,
+    overrides_from_file,
+    parse_override,
+)
 
 EXIT_INPUT, EXIT_DIVERGED = 2, 3
 
@@ -19,7 +25,11 @@ EXIT_INPUT, EXIT_DIVERGED = 2, 3
 def _cmd_run(args) -> int:
     from granular_fv.workflows.run import run
 
-    case = load_case(args.case, dict(parse_override(s) for s in args.set))
+    overrides = {}
+    for path in args.set_file:  # files first, in order; --set last
+        overrides.update(overrides_from_file(path))
+    overrides.update(dict(parse_override(s) for s in args.set))
+    case = load_case(args.case, overrides)
     output = args.restart if args.restart else args.output
     if args.restart and args.output and args.output != args.restart:
         raise InputError("-o and --restart name different files; a restart appends to its file")
@@ -73,7 +83,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("case", help="case file (TOML)")
     r.add_argument("-o", "--output", help="snapshot file (default: CASE stem + .h5)")
     r.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override a case key (repeatable)")
+                   help="override a case key (repeatable; applied after --set-file)")
+    r.add_argument("--set-file", action="append", default=[], metavar="FILE.toml",
+                   help="override case keys with those of a TOML fragment, e.g. the "
+                        "parameters.toml of granular-fv fit (repeatable, in order)")
     r.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     r.add_argument("--restart", metavar="OUT.h5", help="continue the run stored in OUT.h5")
     r.set_defaults(func=_cmd_run)
@@ -100,16 +113,28 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     s.set_defaults(func=_cmd_study)
 
-    f = sub.add_parser("fit", help="calibrate phi, psi (and alpha) from measurements")
+    f = sub.add_parser("fit", help="calibrate phi, psi, alpha (and the energy closure) from "
+                                   "measurements")
     f.add_argument("data", help="CSV of measurements (columns nu, r_g, Tstar, S, theta; "
-                                "optional e_n, viscosity_star or tau_star, S_err, theta_err)")
+                                "optional e_n, viscosity_star or tau_star, S_err, theta_err, "
+                                "Tstar_err, ...)")
     f.add_argument("-o", "--output", help="report directory (default: DATA stem + _fit)")
     f.add_argument("--form", choices=("constant", "letter"), default="constant",
                    help="constant phi, psi per group, or the Fig. 2 forms across all rows")
     f.add_argument("--per", default="r_g", metavar="COLS",
                    help="constant form: group columns, comma separated (default r_g)")
     f.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
-                   help="letter form: hold a parameter (a1_prolate, ..., b3); repeatable")
+                   help="hold a parameter (letter form: a1_prolate, ..., b3; alpha; energy "
+                        "closure: c, k, b_G, b_S); repeatable")
+    f.add_argument("--dissipation", choices=("none", "shape"), default="none",
+                   help="shape: also calibrate the energy closure of non-spherical grains "
+                        "from T* in balance mode (default none)")
+    f.add_argument("--free", action="append", default=[], metavar="NAME",
+                   help="fit an energy-closure parameter held by default (b_S)")
+    f.add_argument("--sigma-tstar", type=float, default=0.02,
+                   help="relative scale of T* errors (without a Tstar_err column)")
+    f.add_argument("--loo", action=argparse.BooleanOptionalAction, default=None,
+                   help="leave-one-out cross-validation (default: for up to 20 rows)")
     f.add_argument("--restitution", type=float, default=0.95,
                    help="e_n where the data have no e_n column (default 0.95)")
     f.add_argument("--nu-c", type=float, default=0.67, help="critical volume fraction")

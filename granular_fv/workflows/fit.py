@@ -8,6 +8,12 @@ measured alignment S and director angle theta.  Then alpha follows from the
 measured shear stress by Eq. 11, ``tau = eta gamma_dot [1 - 3 alpha (A'_xx +
 A'_yy)]``, with the A of the fitted Eq. 10 and eta of Eq. 3 (closures).
 
+With ``--dissipation shape`` the energy closure of non-spherical grains
+(docs/physics.md section 4) is calibrated too: with phi, psi and alpha held, its
+parameters [c, k, b_G, b_S] are fitted so that the steady homogeneous flow in *balance*
+mode (T* from the energy balance) reproduces the measured T*
+(:mod:`granular_fv.workflows.fit_energy`).
+
 Two forms of phi and psi:
 
 - ``constant``: one phi and one psi per group of rows (default: per r_g; the
@@ -22,7 +28,14 @@ T = T*.  Standard uncertainties come from the Jacobian at the optimum,
 ``cov = s^2 (J^T J)^-1`` with the residual variance ``s^2 = |r|^2/(m - n)``
 (residuals are weighted by the given or default measurement scales; only their
 ratio matters unless ``absolute_sigma``).  alpha's uncertainty is conditional
-on the fitted phi and psi.
+on the fitted phi and psi, the closure's on both.  alpha <= 1 (Eq. 7) is a bound of
+the fit.  Every fit reports its reduced chi^2 and warns, naming the parameters, at
+bounds, uncertainties larger than values, almost perfect correlations and forms that
+cannot reproduce the data within their errors
+(:mod:`granular_fv.workflows.fit_diagnostics`); leave-one-out cross-validation
+(:mod:`granular_fv.workflows.fit_validation`) predicts each row from a fit to the
+others.  The calibrated parameters are written as a TOML fragment for cases
+(``parameters.toml``; ``granular-fv run CASE.toml --set-file parameters.toml``).
 
 The pieces, each importing only those before it:
 
@@ -30,9 +43,15 @@ The pieces, each importing only those before it:
   CSV (:func:`read_measurements`);
 - :mod:`granular_fv.workflows.fit_model`: the steady Eq. 10 with prescribed T*
   (:func:`steady_orientation`) and the viscosity of Eq. 11;
+- :mod:`granular_fv.workflows.fit_diagnostics`: uncertainties, reduced chi^2 and the
+  warnings (:class:`Estimate`);
+- :mod:`granular_fv.workflows.fit_energy`: the energy closure from T*;
 - :mod:`granular_fv.workflows.fit_estimation`: the fits
-  (:func:`fit_measurements`, :class:`FitResult`, :class:`Estimate`);
-- :mod:`granular_fv.workflows.fit_report`: the text report and the plots;
+  (:func:`fit_measurements`, :class:`FitResult`);
+- :mod:`granular_fv.workflows.fit_validation`: leave-one-out
+  (:func:`leave_one_out`);
+- :mod:`granular_fv.workflows.fit_report`: the text report, the TOML fragment
+  (:func:`parameters_toml`) and the plots;
 - this module: the command line :func:`main`, and every public name above.
 """
 
@@ -66,14 +85,24 @@ from granular_fv.workflows.fit_model import (
     predicted_alignment,
     steady_orientation,
 )
-from granular_fv.workflows.fit_report import plot_parameters, plot_residuals, report_text
+from granular_fv.workflows.fit_report import (
+    parameters_toml,
+    plot_parameters,
+    plot_residuals,
+    report_text,
+)
+from granular_fv.workflows.fit_validation import leave_one_out
+
+#: Leave-one-out refits the whole calibration once per row: by default only up to this
+#: many rows (``--loo`` / ``--no-loo`` force it either way).
+LOO_AUTO_ROWS = 20
 
 __all__ = [
     "DEFAULT_SIGMA", "LETTER_BOUNDS", "LETTER_START", "OPTIONAL_COLUMNS", "REQUIRED_COLUMNS",
     "STRESS_COLUMNS", "Estimate", "FitResult", "alignment_parameter_form",
-    "dimensionless_viscosity", "fit_measurements", "main", "plot_parameters", "plot_residuals",
-    "predicted_alignment", "read_measurements", "relaxation_parameter_form", "report_text",
-    "steady_orientation",
+    "dimensionless_viscosity", "fit_measurements", "leave_one_out", "main",
+    "parameters_toml", "plot_parameters", "plot_residuals", "predicted_alignment",
+    "read_measurements", "relaxation_parameter_form", "report_text", "steady_orientation",
 ]
 
 
@@ -92,24 +121,35 @@ def _parse_fixed(items) -> dict:
 
 
 def main(args) -> int:
-    """``granular-fv fit DATA.csv [--form constant|letter] [--per COLS] [--fix K=V] ...``."""
+    """``granular-fv fit DATA.csv [--form constant|letter] [--per COLS] [--fix K=V]
+    [--dissipation shape] ...``."""
     nu_c = getattr(args, "nu_c", 0.67)
     data = read_measurements(args.data, nu_c=nu_c)
     per = tuple(c.strip() for c in getattr(args, "per", "r_g").split(",") if c.strip())
     sigma = {"S": getattr(args, "sigma_s", DEFAULT_SIGMA["S"]),
              "theta": getattr(args, "sigma_theta", DEFAULT_SIGMA["theta"]),
-             "stress": getattr(args, "sigma_stress", DEFAULT_SIGMA["stress"])}
-    result = fit_measurements(data, form=getattr(args, "form", "constant"), per=per,
-                              fixed=_parse_fixed(getattr(args, "fix", [])),
-                              restitution=getattr(args, "restitution", 0.95), nu_c=nu_c,
-                              sigma=sigma, absolute_sigma=getattr(args, "absolute_sigma",
-                                                                  False))
+             "stress": getattr(args, "sigma_stress", DEFAULT_SIGMA["stress"]),
+             "Tstar": getattr(args, "sigma_tstar", DEFAULT_SIGMA["Tstar"])}
+    options = dict(form=getattr(args, "form", "constant"), per=per,
+                   fixed=_parse_fixed(getattr(args, "fix", [])),
+                   restitution=getattr(args, "restitution", 0.95), nu_c=nu_c, sigma=sigma,
+                   absolute_sigma=getattr(args, "absolute_sigma", False),
+                   dissipation=getattr(args, "dissipation", "none"),
+                   free=tuple(getattr(args, "free", None) or ()))
+    result = fit_measurements(data, **options)
+    loo = getattr(args, "loo", None)
+    if loo or (loo is None and len(data) <= LOO_AUTO_ROWS):
+        result.leave_one_out = leave_one_out(data, **options)
     out = Path(args.output) if getattr(args, "output", None) else \
         Path(Path(args.data).stem + "_fit")
     out.mkdir(parents=True, exist_ok=True)
     (out / "parameters.json").write_text(json.dumps(result.to_dict(), indent=1))
+    (out / "parameters.toml").write_text(parameters_toml(result, str(args.data)))
     result.rows.to_csv(out / "rows.csv", index=False)
-    written = [out / "parameters.json", out / "rows.csv"]
+    written = [out / "parameters.json", out / "parameters.toml", out / "rows.csv"]
+    if result.leave_one_out is not None:
+        result.leave_one_out.to_csv(out / "leave_one_out.csv", index=False)
+        written.append(out / "leave_one_out.csv")
     if not getattr(args, "no_plots", False):
         written.append(plot_residuals(result, out / "residuals.png"))
         p = plot_parameters(result, out / "parameters.png")

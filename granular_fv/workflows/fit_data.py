@@ -16,7 +16,13 @@ from granular_fv.errors import InputError
 
 REQUIRED_COLUMNS = ("nu", "r_g", "Tstar", "S", "theta")
 STRESS_COLUMNS = ("viscosity_star", "tau_star")
-OPTIONAL_COLUMNS = ("e_n", "S_err", "theta_err", *STRESS_COLUMNS, "stress_err")
+OPTIONAL_COLUMNS = ("e_n", "S_err", "theta_err", "Tstar_err", *STRESS_COLUMNS, "stress_err",
+                    "viscosity_star_err", "tau_star_err")
+#: Other spellings of the columns (as in the tables of discrete simulations, e.g.
+#: tests/data/dem_rods_shear.csv), read as the column they name when that is absent.
+COLUMN_ALIASES = {"theta_deg": "theta", "theta_deg_err": "theta_err",
+                  "visc_star": "viscosity_star", "visc_star_err": "viscosity_star_err",
+                  "taustar": "tau_star", "taustar_err": "tau_star_err"}
 
 
 def _check_row(name: str, value: float, nu_c: float) -> str | None:
@@ -41,7 +47,9 @@ def read_measurements(path, nu_c: float = 0.67) -> pd.DataFrame:
     Required columns: nu, r_g, Tstar, S, theta [deg]; optional e_n,
     viscosity_star (tau/(rho_p d T^(1/2) gamma_dot)) or tau_star
     (tau/(rho_p d^2 gamma_dot^2)), and standard deviations S_err, theta_err
-    [deg], stress_err (relative).  Other columns are kept and ignored.
+    [deg], Tstar_err, viscosity_star_err or tau_star_err (absolute), stress_err
+    (relative).  :data:`COLUMN_ALIASES` lists other accepted spellings
+    (theta_deg, visc_star, ...).  Other columns are kept and ignored.
     Rows are numbered from 1 (the first data row, line 2 of the file).
     """
     path = Path(path)
@@ -52,6 +60,10 @@ def read_measurements(path, nu_c: float = 0.67) -> pd.DataFrame:
             rows = [{(k or "").strip(): v for k, v in r.items()} for r in reader]
     except FileNotFoundError:
         raise InputError(f"{path}: no such data file") from None
+    aliases = {a: c for a, c in COLUMN_ALIASES.items() if a in header and c not in header}
+    header += list(aliases.values())
+    for row in rows:
+        row.update({c: row[a] for a, c in aliases.items()})
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise InputError(f"{path}: missing column {missing[0]!r} (required: "

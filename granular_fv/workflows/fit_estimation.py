@@ -1,14 +1,14 @@
-"""Least-squares fits of phi, psi (Eq. 10) and alpha (Eq. 11) to measurements.
+"""Least-squares fits of phi, psi (Eq. 10), alpha (Eq. 11) and the energy closure.
 
-The procedure, the two forms of phi and psi ("constant", "letter") and the
-uncertainties are described in :mod:`granular_fv.workflows.fit` and
-docs/studies.md (Calibration).
+The procedure, the forms of phi and psi ("constant", "letter"), the energy closure
+(:mod:`~granular_fv.workflows.fit_energy`), the uncertainties and the warnings
+(:mod:`~granular_fv.workflows.fit_diagnostics`) are described in
+:mod:`granular_fv.workflows.fit` and docs/studies.md (Calibration).
 """
 
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,25 +16,42 @@ import pandas as pd
 from scipy.optimize import least_squares
 
 from granular_fv.errors import InputError
+from granular_fv.physics.energy_closure import PARAMETERS as ENERGY_NAMES
+from granular_fv.physics.energy_closure import EnergyClosure
 from granular_fv.physics.orientation import (
     PHI_FIT_OBLATE,
     PHI_FIT_PROLATE,
     PSI_FIT,
+    OrientationParameters,
+    ParameterTable,
     alignment_parameter_form,
     relaxation_parameter_form,
 )
 from granular_fv.workflows.fit_data import STRESS_COLUMNS
+from granular_fv.workflows.fit_diagnostics import (
+    Estimate,
+    covariance,
+    emit,
+    goodness,
+    misfit_warning,
+    parameter_warnings,
+)
+from granular_fv.workflows.fit_energy import fit_energy_closure
 from granular_fv.workflows.fit_model import (
     dimensionless_viscosity,
     predicted_alignment,
     wrap_degrees,
 )
 
+__all__ = ["DEFAULT_SIGMA", "LETTER_BOUNDS", "LETTER_START", "Estimate", "FitResult",
+           "fit_measurements"]
+
 # Messages keep the name of the public module granular_fv.workflows.fit.
 log = logging.getLogger("granular_fv.workflows.fit")
 
 #: Default measurement scales (standard deviations) when the data give none.
-DEFAULT_SIGMA = {"S": 0.01, "theta": 1.0, "stress": 0.02}  # S, theta [deg], relative stress
+DEFAULT_SIGMA = {"S": 0.01, "theta": 1.0, "stress": 0.02,  # S, theta [deg], relative stress
+                 "Tstar": 0.02}  # relative T*
 #: Starting values of the letter form: the Fig. 2 caption.
 LETTER_START = {**{f"a{i}_prolate": v for i, v in enumerate(PHI_FIT_PROLATE, start=1)},
                 **{f"a{i}_oblate": v for i, v in enumerate(PHI_FIT_OBLATE, start=1)},
@@ -42,31 +59,23 @@ LETTER_START = {**{f"a{i}_prolate": v for i, v in enumerate(PHI_FIT_PROLATE, sta
 LETTER_BOUNDS = {"a1": (0.0, 5.0), "a2": (-100.0, 100.0), "a3": (0.05, 10.0),
                  "a4": (-5.0, 5.0), "b1": (1e-8, 100.0), "b2": (-20.0, 20.0),
                  "b3": (0.0, 20.0)}
-
-
-@dataclass
-class Estimate:
-    """A fitted parameter."""
-
-    name: str  # e.g. "phi[r_g=0.4]", "b2", "alpha"
-    value: float  # best fit
-    std: float  # standard uncertainty (nan if no degrees of freedom)
-    fixed: bool = False  # held at its value, not fitted
-
-    def __repr__(self) -> str:
-        if self.fixed:
-            return f"{self.name} = {self.value:.6g} (fixed)"
-        return f"{self.name} = {self.value:.6g} +/- {self.std:.2g}"
+#: Eq. 7 of the letter: alpha <= 1, a bound of the fit.
+ALPHA_BOUND = 1.0
 
 
 @dataclass
 class FitResult:
-    """Fitted parameters, per-row predictions and fit statistics."""
+    """Fitted parameters, per-row predictions, fit statistics and warnings."""
 
     form: str  # "constant" or "letter"
     estimates: list = field(default_factory=list)  # Estimate, in order
     rows: pd.DataFrame | None = None  # data with model values and residuals
-    stats: dict = field(default_factory=dict)  # chi2, dof, ... per fit
+    stats: dict = field(default_factory=dict)  # chi2, dof, reduced chi2, ... per fit
+    warnings: list = field(default_factory=list)  # the diagnostics' warnings, in order
+    orientation: OrientationParameters | None = None  # phi, psi as case parameters
+    closure: EnergyClosure | None = None  # the calibrated energy closure, if fitted
+    nu_c: float = 0.67  # critical volume fraction used
+    leave_one_out: pd.DataFrame | None = None  # per-row errors of the refits without the row
 
     def __getitem__(self, name: str) -> Estimate:
         for e in self.estimates:
@@ -74,24 +83,17 @@ class FitResult:
                 return e
         raise KeyError(name)
 
+    @property
+    def alpha(self) -> float | None:
+        return next((e.value for e in self.estimates if e.name == "alpha"), None)
+
     def to_dict(self) -> dict:
-        return {"form": self.form, "stats": self.stats,
-                "parameters": {e.name: {"value": e.value, "std": e.std, "fixed": e.fixed}
-                               for e in self.estimates}}
-
-
-def _covariance_std(res, absolute_sigma: bool) -> tuple[np.ndarray, float, int]:
-    """Standard uncertainties from the Jacobian at the optimum."""
-    jac = np.atleast_2d(res.jac)
-    m, n = jac.shape
-    dof = m - n
-    chi2 = float(np.sum(res.fun**2))
-    _, s, vt = np.linalg.svd(jac, full_matrices=False)
-    keep = s > s[0] * 1e-12 if s.size else s.astype(bool)
-    cov = (vt[keep].T / s[keep] ** 2) @ vt[keep]
-    if not absolute_sigma:
-        cov = cov * (chi2 / dof if dof > 0 else math.nan)
-    return np.sqrt(np.diag(cov)), chi2, dof
+        out = {"form": self.form, "stats": self.stats, "warnings": self.warnings,
+               "parameters": {e.name: {"value": e.value, "std": e.std, "fixed": e.fixed}
+                              for e in self.estimates}}
+        if self.leave_one_out is not None:
+            out["leave_one_out"] = self.leave_one_out.to_dict(orient="list")
+        return out
 
 
 def _column_or(data: pd.DataFrame, column: str, default: float) -> np.ndarray:
@@ -103,6 +105,12 @@ def _weights(data: pd.DataFrame, sigma: dict) -> tuple[np.ndarray, np.ndarray]:
     return _column_or(data, "S_err", sigma["S"]), _column_or(data, "theta_err", sigma["theta"])
 
 
+def _alignment_errors(data, sigma) -> str:
+    if "S_err" in data and "theta_err" in data:
+        return "the errors of S and theta (S_err, theta_err)"
+    return f"the assumed errors (sigma_S = {sigma['S']:g}, sigma_theta = {sigma['theta']:g})"
+
+
 def _alignment_residuals(data, phi, psi, s_err, t_err):
     s, theta, _ = predicted_alignment(phi, psi, data["Tstar"].to_numpy())
     return np.concatenate([(s - data["S"].to_numpy()) / s_err,
@@ -110,7 +118,8 @@ def _alignment_residuals(data, phi, psi, s_err, t_err):
 
 
 def _fit_constant(data, per, sigma, absolute_sigma):
-    estimates, stats, phi_rows, psi_rows = [], {}, np.zeros(len(data)), np.zeros(len(data))
+    estimates, stats, warnings, exact = [], {}, [], []
+    phi_rows, psi_rows = np.zeros(len(data)), np.zeros(len(data))
     s_err, t_err = _weights(data, sigma)
     for key, group in data.groupby(list(per), sort=True):
         key = key if isinstance(key, tuple) else (key,)
@@ -123,17 +132,29 @@ def _fit_constant(data, per, sigma, absolute_sigma):
                                         s_err[idx], t_err[idx])
 
         start = [0.3 if sub["r_g"].mean() >= 0 else -0.3, 0.5]
-        res = least_squares(residuals, start, bounds=([-1.0, 0.0], [1.0, np.inf]),
-                            x_scale="jac", diff_step=1e-6, xtol=1e-12, ftol=1e-12)
-        std, chi2, dof = _covariance_std(res, absolute_sigma)
-        estimates += [Estimate(f"phi[{label}]", float(res.x[0]), float(std[0])),
-                      Estimate(f"psi[{label}]", float(res.x[1]), float(std[1]))]
-        stats[label] = {"rows": int(len(sub)), "chi2": chi2, "dof": dof,
+        lo, hi = [-1.0, 0.0], [1.0, np.inf]
+        res = least_squares(residuals, start, bounds=(lo, hi), x_scale="jac", diff_step=1e-6,
+                            xtol=1e-12, ftol=1e-12)
+        cov, chi2, dof = covariance(res, absolute_sigma)
+        std = np.sqrt(np.abs(np.diag(cov)))
+        names = [f"phi[{label}]", f"psi[{label}]"]
+        estimates += [Estimate(n, float(v), float(s)) for n, v, s in
+                      zip(names, res.x, std, strict=True)]
+        stats[label] = {"rows": int(len(sub)), **goodness(chi2, dof),
                         "success": bool(res.success)}
         phi_rows[idx], psi_rows[idx] = res.x[0], res.x[1]
         if dof <= 0:
-            log.warning("group %s: %d rows for 2 parameters; no uncertainty", label, len(sub))
-    return estimates, stats, phi_rows, psi_rows
+            exact.append(label)
+            continue
+        warnings += parameter_warnings(f"group {label}", names, res.x, cov, lo, hi,
+                                       jac=res.jac)
+        why = misfit_warning(f"group {label}", "S and theta", stats[label],
+                             _alignment_errors(data, sigma))
+        warnings += [why] if why else []
+    if exact:
+        warnings.append(f"{len(exact)} group(s) ({'; '.join(exact)}) have no more data than "
+                        f"the 2 parameters phi, psi: exact fits without uncertainty")
+    return estimates, stats, warnings, phi_rows, psi_rows
 
 
 def _letter_parameters(data) -> list[str]:
@@ -154,12 +175,24 @@ def _letter_values(names, values):
     return pro, obl, [p["b1"], p["b2"], p["b3"]]
 
 
+def _letter_shape_warnings(data, free) -> list[str]:
+    """phi(r_g) of one sign has up to four free a's; distinct r_g of that sign determine
+    at most as many: name the a's to hold (a1, a4 first: the caption's values)."""
+    out = []
+    for side, mask in (("prolate", data["r_g"] >= 0), ("oblate", data["r_g"] < 0)):
+        shapes = len(set(data.loc[mask, "r_g"]))
+        mine = [f"a{i}_{side}" for i in (1, 4, 3, 2) if f"a{i}_{side}" in free]
+        if shapes and len(mine) > shapes:
+            hold = mine[:len(mine) - shapes]
+            out.append(f"letter form: phi(r_g) for {side} grains has {len(mine)} free "
+                       f"parameters but the rows have {shapes} distinct r_g; fix "
+                       f"{len(hold)} of them (--fix "
+                       + ",".join(f"{k}={LETTER_START[k]:g}" for k in hold) + ")")
+    return out
+
+
 def _fit_letter(data, fixed, sigma, absolute_sigma):
     names = _letter_parameters(data)
-    unknown = [k for k in fixed if k not in names]
-    if unknown:
-        raise InputError(f"--fix {unknown[0]}: not a parameter of this fit; parameters: "
-                         f"{', '.join(names)}")
     free = [k for k in names if k not in fixed]
     if not free:
         raise InputError("--fix holds every parameter; nothing to fit")
@@ -186,7 +219,8 @@ def _fit_letter(data, fixed, sigma, absolute_sigma):
     start = np.clip([LETTER_START[k] for k in free], np.add(lo, 1e-9), np.subtract(hi, 1e-9))
     res = least_squares(residuals, start, bounds=(lo, hi), x_scale="jac", diff_step=1e-6,
                         xtol=1e-12, ftol=1e-12, max_nfev=2000)
-    std, chi2, dof = _covariance_std(res, absolute_sigma)
+    cov, chi2, dof = covariance(res, absolute_sigma)
+    std = np.sqrt(np.abs(np.diag(cov)))
     estimates = []
     fitted = dict(zip(free, zip(res.x, std, strict=True), strict=True))
     for k in names:
@@ -195,53 +229,125 @@ def _fit_letter(data, fixed, sigma, absolute_sigma):
         else:
             estimates.append(Estimate(k, float(fixed[k]), 0.0, fixed=True))
     phi, psi = parameters(res.x)
-    stats = {"all": {"rows": int(len(data)), "chi2": chi2, "dof": dof,
+    stats = {"all": {"rows": int(len(data)), **goodness(chi2, dof),
                      "success": bool(res.success), "message": res.message}}
-    return estimates, stats, phi, psi
+    warnings = _letter_shape_warnings(data, free)
+    warnings += parameter_warnings("letter form", free, res.x, cov, lo, hi,
+                                   lambda k: f"--fix {k}={LETTER_START[k]:g}", res.jac,
+                                   [f"a{i}_{side}" for i in (1, 4, 3, 2)
+                                    for side in ("prolate", "oblate")])
+    why = misfit_warning("letter form", "S and theta", stats["all"],
+                         _alignment_errors(data, sigma))
+    warnings += [why] if why else []
+    pro, obl, b = _letter_values(names, full(res.x))
+    params = OrientationParameters(phi_prolate=tuple(map(float, pro)),
+                                   phi_oblate=tuple(map(float, obl)),
+                                   psi_coefficients=tuple(map(float, b)))
+    return estimates, stats, warnings, phi, psi, params
 
 
-def _fit_alpha(data, a5, column, restitution, nu_c, sigma_rel, absolute_sigma):
-    """alpha from measured stress by Eq. 11 (linear least squares in alpha)."""
+def _stress_errors(data, column, sigma_rel):
+    if "stress_err" in data:
+        return data["stress_err"].to_numpy(), "the relative errors stress_err"
+    if f"{column}_err" in data:
+        return (data[f"{column}_err"] / data[column]).to_numpy(), f"the errors {column}_err"
+    return np.full(len(data), sigma_rel), f"the assumed relative errors ({sigma_rel:g})"
+
+
+def _fit_alpha(data, a5, column, restitution, nu_c, sigma_rel, absolute_sigma, fixed):
+    """alpha from measured stress by Eq. 11 (least squares in alpha, alpha <= 1 of Eq. 7)."""
     e = _column_or(data, "e_n", restitution)
-    tstar = data["Tstar"].to_numpy()
-    factor = np.sqrt(tstar) if column == "tau_star" else np.ones(len(data))
+    factor = np.sqrt(data["Tstar"].to_numpy()) if column == "tau_star" else np.ones(len(data))
     measured = data[column].to_numpy()
-    err = _column_or(data, "stress_err", sigma_rel)
+    err, errors = _stress_errors(data, column, sigma_rel)
     nu = data["nu"].to_numpy()
 
     def model(alpha):
         return dimensionless_viscosity(nu, e, nu_c, a5, alpha) * factor
 
-    res = least_squares(lambda p: (model(p[0]) / measured - 1.0) / err, [1.0],
-                        x_scale="jac", diff_step=1e-6, xtol=1e-14, ftol=1e-14)
-    std, chi2, dof = _covariance_std(res, absolute_sigma)
-    return Estimate("alpha", float(res.x[0]), float(std[0])), model(res.x[0]), \
-        {"rows": int(len(data)), "chi2": chi2, "dof": dof, "column": column}
+    def residuals(p):
+        return (model(p[0]) / measured - 1.0) / err
+
+    if "alpha" in fixed:
+        r = residuals([fixed["alpha"]])
+        chi2 = float(np.sum(r**2))
+        stats = {"rows": int(len(data)), **goodness(chi2, len(data)), "column": column}
+        return Estimate("alpha", fixed["alpha"], 0.0, fixed=True), model(fixed["alpha"]), \
+            stats, []
+    res = least_squares(residuals, [0.5], bounds=([-np.inf], [ALPHA_BOUND]), x_scale="jac",
+                        diff_step=1e-6, xtol=1e-14, ftol=1e-14)
+    cov, chi2, dof = covariance(res, absolute_sigma)
+    std = float(np.sqrt(abs(cov[0, 0])))
+    stats = {"rows": int(len(data)), **goodness(chi2, dof), "column": column}
+    warnings = []
+    if abs(res.x[0] - ALPHA_BOUND) < 1e-9:  # at the bound: reported as the bound itself
+        res.x[0] = ALPHA_BOUND
+        free = least_squares(residuals, [res.x[0]], x_scale="jac", diff_step=1e-6,
+                             xtol=1e-14, ftol=1e-14).x[0]
+        warnings.append(f"alpha: at its bound alpha = 1 of Eq. 7 (alpha <= 1); the stress "
+                        f"data alone would give alpha = {free:.4g}, which Eq. 7 forbids: the "
+                        f"fitted A and eta do not explain the measured {column}")
+    elif np.isfinite(std) and std > abs(res.x[0]):
+        warnings.append(f"alpha: alpha = {res.x[0]:.4g} +/- {std:.2g}: the uncertainty exceeds "
+                        f"the value; fix it (--fix alpha=1)")
+    why = misfit_warning("alpha (Eq. 11)", f"the measured {column}", stats, errors)
+    warnings += [why] if why else []
+    return Estimate("alpha", float(res.x[0]), std), model(res.x[0]), stats, warnings
+
+
+def _check_fixed(fixed, form, data):
+    known = (_letter_parameters(data) if form == "letter" else []) + ["alpha",
+                                                                        *ENERGY_NAMES]
+    unknown = [k for k in fixed if k not in known]
+    if unknown:
+        raise InputError(f"--fix {unknown[0]}: not a parameter of this fit; parameters: "
+                         f"{', '.join(known)}")
+
+
+def _tables(data, per, phi, psi) -> OrientationParameters | None:
+    """Constant phi, psi per group as tables per r_g or per (nu, r_g), if ``per`` allows."""
+    if "r_g" not in per or not set(per) <= {"r_g", "nu"}:
+        return None
+    keys = ["nu", "r_g"] if "nu" in per else ["r_g"]
+    frame = data[keys].assign(phi=phi, psi=psi).drop_duplicates(keys)
+    rows = frame[keys].to_numpy().tolist()
+    return OrientationParameters(
+        phi=ParameterTable([r + [v] for r, v in zip(rows, frame["phi"], strict=True)]),
+        psi=ParameterTable([r + [v] for r, v in zip(rows, frame["psi"], strict=True)], True))
 
 
 def fit_measurements(data: pd.DataFrame, form: str = "constant", per=("r_g",),
                      fixed: dict | None = None, restitution: float = 0.95,
                      nu_c: float = 0.67, sigma: dict | None = None,
-                     absolute_sigma: bool = False, fit_alpha: bool = True) -> FitResult:
-    """Fit phi, psi (and alpha if a stress column is present) to checked data.
+                     absolute_sigma: bool = False, fit_alpha: bool = True,
+                     dissipation: str | None = None, free=(), quiet: bool = False) -> FitResult:
+    """Fit phi, psi (and alpha if a stress column is present; and the energy closure
+    with ``dissipation = "shape"``) to checked data.
 
     ``data``: a table as returned by :func:`read_measurements`.  ``form``:
     "constant" (one phi, psi per group of ``per`` columns) or "letter" (the
-    Fig. 2 forms; ``fixed`` holds chosen parameters, e.g. {"a1_prolate": 0.75}).
-    ``sigma``: measurement scales {"S", "theta" [deg], "stress" (relative)}
-    where the data have no S_err / theta_err / stress_err columns.
+    Fig. 2 forms; ``fixed`` holds chosen parameters, e.g. {"a1_prolate": 0.75};
+    also "alpha" and the closure's "c", "k", "b_G", "b_S").  ``free``: closure
+    parameters held by default to fit (b_S).  ``sigma``: measurement scales
+    {"S", "theta" [deg], "stress", "Tstar" (relative)} where the data have no error
+    columns.  Warnings are logged (unless ``quiet``) and kept in ``warnings``.
     """
     sigma = {**DEFAULT_SIGMA, **(sigma or {})}
+    fixed = dict(fixed or {})
     data = data.reset_index(drop=True)
+    _check_fixed(fixed, form, data)
     if form == "constant":
         bad = [c for c in per if c not in data]
         if bad:
             raise InputError(f"--per {bad[0]}: no such column; columns: "
                              f"{', '.join(data.columns)}")
-        estimates, stats, phi, psi = _fit_constant(data, tuple(per), sigma, absolute_sigma)
+        estimates, stats, warnings, phi, psi = _fit_constant(data, tuple(per), sigma,
+                                                             absolute_sigma)
+        params = _tables(data, tuple(per), phi, psi)
     elif form == "letter":
-        estimates, stats, phi, psi = _fit_letter(data, dict(fixed or {}), sigma,
-                                                 absolute_sigma)
+        letter_fixed = {k: v for k, v in fixed.items() if k in LETTER_START}
+        estimates, stats, warnings, phi, psi, params = _fit_letter(data, letter_fixed, sigma,
+                                                                   absolute_sigma)
     else:
         raise InputError(f"--form {form!r}: must be one of 'constant', 'letter'")
     s, theta, a5 = predicted_alignment(phi, psi, data["Tstar"].to_numpy())
@@ -251,11 +357,30 @@ def fit_measurements(data: pd.DataFrame, form: str = "constant", per=("r_g",),
     rows["S_residual"] = s - data["S"]
     rows["theta_residual"] = wrap_degrees(theta - data["theta"].to_numpy())
     column = next((c for c in STRESS_COLUMNS if c in data), None)
+    alpha = fixed.get("alpha", 1.0)
     if fit_alpha and column:
-        alpha, stress_model, alpha_stats = _fit_alpha(data, a5, column, restitution, nu_c,
-                                                      sigma["stress"], absolute_sigma)
-        estimates.append(alpha)
-        stats["alpha"] = alpha_stats
+        est, stress_model, stats["alpha"], more = _fit_alpha(
+            data, a5, column, restitution, nu_c, sigma["stress"], absolute_sigma, fixed)
+        estimates.append(est)
+        warnings += more
+        alpha = est.value
         rows[f"{column}_model"] = stress_model
         rows["stress_residual"] = stress_model / data[column] - 1.0
-    return FitResult(form, estimates, rows, stats)
+    result = FitResult(form, estimates, rows, stats, warnings, params, nu_c=nu_c)
+    if dissipation == "shape":
+        e = _column_or(data, "e_n", restitution)
+        est, stats["energy"], more, result.closure, pred = fit_energy_closure(
+            data, phi, psi, alpha, e, nu_c, fixed, free, sigma["Tstar"], absolute_sigma)
+        estimates += est
+        warnings += more
+        for name in ("Tstar", "S", "theta", "viscosity_star"):
+            rows[f"{name}_balance"] = pred[name]
+        rows["Tstar_balance_residual"] = pred["Tstar"] / data["Tstar"] - 1.0
+        rows["S_balance_residual"] = pred["S"] - data["S"]
+        rows["theta_balance_residual"] = wrap_degrees(pred["theta"] - data["theta"].to_numpy())
+        if column == "viscosity_star":
+            rows["viscosity_balance_residual"] = pred["viscosity_star"] / data[column] - 1.0
+    elif dissipation not in (None, "none", "sphere"):
+        raise InputError(f"--dissipation {dissipation!r}: must be 'none' or 'shape'")
+    emit(warnings, quiet)
+    return result

@@ -99,3 +99,37 @@ def dimensionless_viscosity(nu, restitution, nu_c, a5, alpha) -> np.ndarray:
 def wrap_degrees(d):
     """Angle difference in (-90, 90] degrees (a director has no sign)."""
     return (np.asarray(d) + 90.0) % 180.0 - 90.0
+
+
+def balance_predictions(nu, r_g, restitution, phi, psi, alpha, nu_c, closure,
+                        guesses=None) -> dict[str, np.ndarray]:
+    """Steady homogeneous shear in balance mode, row by row: T* from the energy balance
+    with ``closure`` (:class:`~granular_fv.physics.energy_closure.EnergyClosure`), A from
+    Eq. 10 with that T*; the product's prediction without a measured T.
+
+    ``nu``, ``r_g``, ``restitution``, ``phi``, ``psi`` are arrays (n,) (phi, psi at
+    each row's nu and r_g); ``guesses`` optional scaled start states (n, 6).  Returns
+    ``Tstar``, ``S``, ``theta`` [deg], ``viscosity_star`` (Eq. 11) and ``A5`` (n, 5); a
+    row without a steady state gets nan.
+    """
+    from granular_fv.problems.homogeneous_shear import SteadyStateError
+
+    n = len(nu)
+    out = {"Tstar": np.full(n, np.nan), "A5": np.full((n, 5), np.nan)}
+    for i in range(n):
+        problem = HomogeneousShear(
+            Material(1.0, 1.0, float(restitution[i]), float(r_g[i]), float(alpha), nu_c),
+            OrientationParameters(float(phi[i]), float(psi[i])), float(nu[i]), 1.0,
+            energy_closure=closure)
+        guess = None if guesses is None or not np.all(np.isfinite(guesses[i])) else guesses[i]
+        try:
+            out["Tstar"][i], out["A5"][i] = problem.steady_state(guess)
+        except (SteadyStateError, FloatingPointError, ValueError):
+            continue
+    good = np.all(np.isfinite(out["A5"]), axis=1)
+    a5 = np.where(good[:, None], out["A5"], np.tile([1 / 3, 1 / 3, 0, 0, 0], (n, 1)))
+    s, _, theta = alignment(unpack_orientation(a5))
+    out["S"], out["theta"] = np.where(good, s, np.nan), np.where(good, theta, np.nan)
+    out["viscosity_star"] = np.where(
+        good, dimensionless_viscosity(nu, restitution, nu_c, a5, alpha), np.nan)
+    return out

@@ -1,4 +1,5 @@
-"""Report of a calibration: the text summary and the residual and parameter plots."""
+"""Report of a calibration: the text summary, the TOML fragment for cases, and the residual
+and parameter plots."""
 
 from __future__ import annotations
 
@@ -6,7 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
+from granular_fv.physics.energy_closure import PARAMETERS as ENERGY_NAMES
+from granular_fv.physics.orientation import ParameterTable
 from granular_fv.workflows.fit_estimation import FitResult
+from granular_fv.workflows.fit_validation import summary
 
 
 def _pyplot():
@@ -67,10 +71,79 @@ def plot_parameters(result: FitResult, path) -> Path | None:
     return _save(plt, fig, path)
 
 
+def _number(v: float) -> str:
+    """A TOML float that reads back to the same float."""
+    return repr(float(v)) if np.isfinite(v) else ("nan" if np.isnan(v) else
+                                                  ("inf" if v > 0 else "-inf"))
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, ParameterTable):
+        return "[" + ", ".join("[" + ", ".join(_number(v) for v in row) + "]"
+                               for row in value.rows) + "]"
+    return "[" + ", ".join(_number(v) for v in value) + "]"
+
+
+def parameters_toml(result: FitResult, source: str = "") -> str:
+    """The calibrated parameters as a TOML fragment a case can use directly:
+    ``granular-fv run CASE.toml --set-file parameters.toml`` (docs/studies.md)."""
+    lines = [f"# Calibrated by granular-fv fit{' of ' + source if source else ''} "
+             f"({result.form} form); merge into a case with",
+             "#   granular-fv run CASE.toml --set-file THIS_FILE",
+             "# (keys set here replace the case's; --set on the command line comes last).",
+             "", "[material]"]
+    if result.alpha is not None:
+        e = result["alpha"]
+        note = "held" if e.fixed else f"+/- {e.std:.2g}, Eq. 11, alpha <= 1 (Eq. 7)"
+        lines.append(f"alpha = {_number(e.value)}  # {note}")
+    lines.append(f"nu_c = {_number(result.nu_c)}  # the critical volume fraction of the fit")
+    if result.orientation is not None:
+        o = result.orientation
+        lines += ["", "[orientation]"]
+        if o.phi is None:  # the Fig. 2 forms with fitted coefficients
+            lines.append(f"phi = {_toml_value(o.phi_prolate + o.phi_oblate)}  "
+                         f"# a1..a4 prolate, then oblate")
+            lines.append(f"psi = {_toml_value(o.psi_coefficients)}  # b1, b2, b3")
+        else:
+            kind = "[nu, r_g, value]" if o.phi.per_nu else "[r_g, value]"
+            lines.append(f"# tables, rows {kind}, interpolated (docs/physics.md section 5)")
+            lines.append(f"phi = {_toml_value(o.phi)}")
+            lines.append(f"psi = {_toml_value(o.psi)}")
+    if result.closure is not None:
+        values = [result[k].value for k in ENERGY_NAMES]
+        lines += ["", "[temperature]", "# Gamma times F = 1 + c |r_g|^k (1 - b_S S)/(1 + b_G "
+                  "nu g0) (docs/physics.md section 4)",
+                  "# " + ", ".join(repr(result[k]) for k in ENERGY_NAMES),
+                  f"dissipation = {_toml_value(values)}  # [c, k, b_G, b_S]"]
+    return "\n".join(lines) + "\n"
+
+
 def report_text(result: FitResult) -> str:
-    lines = [f"fit of Eq. 10 ({result.form} form) with the measured T*; alpha from Eq. 11"]
+    lines = [f"fit of Eq. 10 ({result.form} form) with the measured T*; alpha from Eq. 11"
+             + ("; energy closure from T* in balance mode" if result.closure else "")]
     lines += [f"  {e!r}" for e in result.estimates]
     for label, s in result.stats.items():
+        reduced = s.get("reduced_chi2", float("nan"))
         lines.append(f"  [{label}] rows = {s['rows']}, chi2 = {s['chi2']:.4g}, "
-                     f"dof = {s['dof']}")
+                     f"dof = {s['dof']}, reduced chi2 = {reduced:.3g}")
+    rows = result.rows
+    if rows is not None and "Tstar_balance_residual" in rows:
+        lines.append("  balance mode (no measured T), per row: nu, r_g, T* error, S error, "
+                     "theta error [deg], viscosity error")
+        for _, r in rows.iterrows():
+            visc = 100 * r.get("viscosity_balance_residual", float("nan"))
+            temp = 100 * r["Tstar_balance_residual"]
+            lines.append(f"    {r['nu']:.3g}  {r['r_g']:.4g}  {temp:+.1f} %  "
+                         f"{r['S_balance_residual']:+.3f}  "
+                         f"{r['theta_balance_residual']:+.2f}  {visc:+.1f} %")
+    if result.leave_one_out is not None:
+        lines.append("  leave-one-out (each row predicted by a fit to the others): largest |error|"
+                     ", rms")
+        for column, v in summary(result.leave_one_out).items():
+            pct = "viscosity" in column or "Tstar" in column
+            f = (lambda x: f"{100 * x:.1f} %") if pct else (lambda x: f"{x:.3g}")
+            lines.append(f"    {column}: {f(v['max_abs'])}, {f(v['rms'])}")
+    if result.warnings:
+        lines.append(f"  {len(result.warnings)} warning(s):")
+        lines += [f"  WARNING {w}" for w in result.warnings]
     return "\n".join(lines)
