@@ -66,6 +66,8 @@ class Holder:
     ticks: int | None = None  # Linux: the process's start time (clock ticks after boot)
 
     def __str__(self) -> str:
+        if self.pid < 0:
+            return f"a {self.what} that is starting"
         return f"{self.what} (pid {self.pid} on host {self.host}, started {self.started})"
 
 
@@ -118,13 +120,16 @@ def _flock(fd: int, how: int) -> bool | None:
 
 
 def _alive(fd: int, holder: Holder | None, locked: bool | None) -> bool:
-    """Does the writer of an existing lock file still run?  ``locked``: our flock try."""
+    """Does the writer of an existing lock file still run?  ``locked``: our flock try (a
+    writer holds its flock from just after creating the file until it ends)."""
     if locked is False:
         return True
     if holder is None:  # no content yet (being created), or garbage left by a crash
         return time.time() - os.fstat(fd).st_mtime < GRACE
-    if holder.host != socket.gethostname():
-        return locked is None  # no flock to tell: assume it runs
+    if locked:
+        return False
+    if holder.host != socket.gethostname():  # no flock to tell: assume it runs
+        return True
     return pid_alive(holder.pid, holder.ticks)
 
 
@@ -142,7 +147,7 @@ def writer_of(path) -> Holder | None:
         holder = _read_holder(fd)
         if not _alive(fd, holder, locked):
             return None
-        return holder or Holder(-1, "?", "just now", "run")
+        return holder or Holder(-1, "?", "now", "run")
     finally:
         os.close(fd)  # drops our shared flock, if taken
 
