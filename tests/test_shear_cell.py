@@ -274,3 +274,17 @@ def test_bundled_cells_at_full_resolution(tmp_path, name):
         assert np.max(np.abs(tau / tau.mean() - 1)) < 1e-7
 
 
+
+
+def test_steady_residual_tells_a_steady_state_from_a_stalled_one():
+    """Engine.steady_rate: the residual of the steady equations as a scaled rate.  Large at
+    the initial state (whatever step is taken from it), small at the converged steady state
+    of the Johnson-Jackson cell."""
+    case = load_case(CASES / "shear_cell.toml", SMALL)
+    sim = simulation_from_case(case)
+    e, ts = sim.engine, sim.schedule.time_scale
+    assert e.steady_rate(e.state, 0.0, sim.scales, ts) > 1.0
+    e.step(1e-12, 1e-12, sim.scales)  # a step too small to change anything ...
+    assert e.steady_rate(e.state, 1e-12, sim.scales, ts) > 1.0  # ... is not steady
+    assert sim.run(write_initial=False) == "steady"
+    assert e.steady_rate(e.state, sim.time, sim.scales, ts) < 1e-8

@@ -254,6 +254,26 @@ class Engine:
         self._set_coefficients(system)
         return it
 
+    def steady_rate(self, q: np.ndarray, t: float, scales: np.ndarray,
+                    time_scale: float) -> float:
+        """The residual of the steady discrete equations at q as a rate of change.
+
+        The assembled system without its transient term, applied to q, gives each
+        cell's residual r (the discrete operator at q); ``-r/(m V)`` is the rate of
+        change it would drive (m the transient coefficient, V the cell volume).  Returned
+        is its largest scaled value, ``max |r/(m V)| time_scale / scale``, over the rows
+        with a transient term (not G, nor T in prescribed mode): zero exactly when q
+        solves the steady equations, whatever the step that led to it.
+        """
+        self.assemble(q, t, None)
+        matrix, rhs = self.equation.linear_system(np.asarray(q, float), None)
+        n = self.geometry.n
+        residual = (matrix @ np.ravel(q) - rhs).reshape(NF, n)
+        inertia = self.equation.transient * np.asarray(self.mesh.cellVolumes)
+        rows = np.all(inertia > 0.0, axis=1)
+        rate = np.abs(residual[rows] / inertia[rows]) * time_scale / scales[rows, None]
+        return float(np.max(rate))
+
     def cell_pressure_gradient(self, q: np.ndarray) -> np.ndarray:
         """G = dp/dy at cells as the engine defines it (face means, wall cell values)."""
         g, m = self.geometry, self.material
