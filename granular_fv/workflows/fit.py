@@ -150,6 +150,8 @@ def main(args) -> int:
     if result.leave_one_out is not None:
         result.leave_one_out.to_csv(out / "leave_one_out.csv", index=False)
         written.append(out / "leave_one_out.csv")
+    else:  # no stale cross-validation of an earlier fit next to this one
+        (out / "leave_one_out.csv").unlink(missing_ok=True)
     if not getattr(args, "no_plots", False):
         written.append(plot_residuals(result, out / "residuals.png"))
         p = plot_parameters(result, out / "parameters.png")

@@ -39,6 +39,8 @@ def plot_residuals(result: FitResult, path) -> Path:
               ("theta_residual", "theta model - measured [deg]")]
     if "stress_residual" in rows:
         panels.append(("stress_residual", "stress model / measured - 1"))
+    if "Tstar_balance_residual" in rows:
+        panels.append(("Tstar_balance_residual", "T* balance mode / measured - 1"))
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6),
                              constrained_layout=True)
     cmap = plt.get_cmap("coolwarm")
