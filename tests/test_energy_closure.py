@@ -223,7 +223,8 @@ def test_case_keys_of_the_closure():
     assert load_case(base).energy_closure_model() == SPHERE
     case = load_case(base, {"temperature.dissipation": [9.0]})
     assert case.energy_closure_model() == EnergyClosure("shape", 9.0, 2.0, 0.0, 0.0)
-    for bad, why in (("shere", "did you mean 'sphere'"), ([1.0, 0.0], "k = 0.0 must be in"),
+    for bad, why in (("shere", 'must be "sphere" or [c, k, b_G, b_S]'),
+                     ([1.0, 0.0], "k = 0.0 must be in"),
                      ([1.0, 2.0, 0.1, 1.5], "b_S = 1.5 must be in [0, 1]"),
                      ([1, 2, 3, 0, 5], "1 to 4 numbers"), ([-1.0], "c = -1.0")):
         with pytest.raises(CaseError, match="temperature.dissipation") as err:

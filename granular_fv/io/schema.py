@@ -140,7 +140,7 @@ class TemperatureSection:
                                doc="initial T/(d gamma_dot)^2 (balance mode)")
     density_gradient_flux: bool = key(False, doc="add the heat flux -rho_p d f5 T^(3/2) grad nu "
                                                  "(Garzo-Dufty; optional, off by default)")
-    dissipation: str | list = key("sphere", choices=("sphere",),
+    dissipation: str | list = key("sphere",
                                   doc='energy closure: "sphere" (Gamma of spheres), or [c, k, '
                                       'b_G, b_S]: Gamma times F = 1 + c |r_g|^k (1 - b_S S)/(1 + '
                                       'b_G nu g0) (trailing ones default to k = 2, b_G = b_S = 0)')
