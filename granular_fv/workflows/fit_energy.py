@@ -30,6 +30,9 @@ ENERGY_START = {"c": 5.0, "k": 2.0, "b_G": 0.1, "b_S": 0.0}
 ENERGY_BOUNDS = {"c": (0.0, 200.0), "k": (0.2, 8.0), "b_G": (0.0, 20.0), "b_S": (0.0, 1.0)}
 #: Held unless freed (``free``): the data rarely separate alignment from density.
 HELD_BY_DEFAULT = {"b_S": 0.0}
+#: The values the warnings suggest holding a parameter at (k = 2: the small-|r_g| law;
+#: b_G = b_S = 0: no damping).
+HOLD_AT = {"c": 5.0, "k": 2.0, "b_G": 0.0, "b_S": 0.0}
 
 
 def energy_parameters(fixed: dict, free=()) -> tuple[list[str], dict]:
@@ -93,7 +96,7 @@ def fit_energy_closure(data, phi, psi, alpha: float, restitution, nu_c: float,
     stats = {"rows": int(len(data)), **goodness(chi2, dof), "success": bool(res.success)}
     label = "energy closure"
     warnings = parameter_warnings(label, names, res.x, cov, lo, hi,
-                                  lambda k: f"--fix {k}={ENERGY_START[k]:g}", res.jac,
+                                  lambda k: f"--fix {k}={HOLD_AT[k]:g}", res.jac,
                                   ("k", "b_S", "b_G", "c"))
     errors = "the errors of T* (Tstar_err)" if "Tstar_err" in data else \
         f"the assumed relative errors of T* ({sigma_rel:g})"

@@ -366,6 +366,8 @@ def fit_measurements(data: pd.DataFrame, form: str = "constant", per=("r_g",),
         alpha = est.value
         rows[f"{column}_model"] = stress_model
         rows["stress_residual"] = stress_model / data[column] - 1.0
+    elif "alpha" in fixed or dissipation == "shape":  # the alpha the closure is fitted with
+        estimates.append(Estimate("alpha", float(alpha), 0.0, fixed=True))
     result = FitResult(form, estimates, rows, stats, warnings, params, nu_c=nu_c)
     if dissipation == "shape":
         e = _column_or(data, "e_n", restitution)
