@@ -233,3 +233,14 @@ def test_leave_one_out_predicts_each_row_from_the_others():
     assert loo.loc[0, "S_error"] == pytest.approx(s[0] - data.loc[0, "S"], abs=1e-12)
     assert loo.loc[0, "theta_error"] == pytest.approx(theta[0] - data.loc[0, "theta"],
                                                       abs=1e-9)
+
+
+def test_fit_options_are_checked():
+    data = read_measurements(DEM)
+    for options, message in (({"fixed": {"alpha": 1.2}}, "Eq. 7 of the letter requires"),
+                             ({"fixed": {"c": 1.0}}, "need --dissipation shape"),
+                             ({"free": ("b_S",)}, "--free b_S"),
+                             ({"fixed": {"k": 2.0, "zz": 1.0}, "dissipation": "shape"},
+                              "--fix zz: not a parameter")):
+        with pytest.raises(InputError, match=message):
+            fit_measurements(data, quiet=True, **options)

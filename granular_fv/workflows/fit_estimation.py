@@ -295,13 +295,19 @@ def _fit_alpha(data, a5, column, restitution, nu_c, sigma_rel, absolute_sigma, f
     return Estimate("alpha", float(res.x[0]), std), model(res.x[0]), stats, warnings
 
 
-def _check_fixed(fixed, form, data):
-    known = (_letter_parameters(data) if form == "letter" else []) + ["alpha",
-                                                                        *ENERGY_NAMES]
+def _check_fixed(fixed, form, data, dissipation, free):
+    energy = list(ENERGY_NAMES) if dissipation == "shape" else []
+    known = (_letter_parameters(data) if form == "letter" else []) + ["alpha", *energy]
     unknown = [k for k in fixed if k not in known]
-    if unknown:
-        raise InputError(f"--fix {unknown[0]}: not a parameter of this fit; parameters: "
-                         f"{', '.join(known)}")
+    if unknown or (free and not energy):
+        name = unknown[0] if unknown else free[0]
+        hint = " (energy-closure parameters need --dissipation shape)" if name in \
+            ENERGY_NAMES and not energy else ""
+        raise InputError(f"--{'fix' if unknown else 'free'} {name}: not a parameter of this "
+                         f"fit{hint}; parameters: {', '.join(known)}")
+    if fixed.get("alpha", 1.0) > ALPHA_BOUND:
+        raise InputError(f"--fix alpha={fixed['alpha']:g}: Eq. 7 of the letter requires "
+                         f"alpha <= 1")
 
 
 def _tables(data, per, phi, psi) -> OrientationParameters | None:
@@ -335,7 +341,7 @@ def fit_measurements(data: pd.DataFrame, form: str = "constant", per=("r_g",),
     sigma = {**DEFAULT_SIGMA, **(sigma or {})}
     fixed = dict(fixed or {})
     data = data.reset_index(drop=True)
-    _check_fixed(fixed, form, data)
+    _check_fixed(fixed, form, data, dissipation, tuple(free))
     if form == "constant":
         bad = [c for c in per if c not in data]
         if bad:
