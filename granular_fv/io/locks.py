@@ -2,8 +2,9 @@
 
 Lock files.  A run writing ``OUT.h5`` holds ``OUT.h5.lock`` beside it, a study
 holds ``DIR/study.lock``: a small JSON file (pid, host, start, what) created
-atomically (``os.open`` with ``O_CREAT | O_EXCL``) and held with an exclusive
-``flock(2)`` while the writer lives.  The kernel drops the flock when the
+atomically and whole (written under a name of its own, made with ``O_CREAT |
+O_EXCL``, then hard-linked to its name, which fails if that exists) and held
+with an exclusive ``flock(2)`` while the writer lives.  The kernel drops the flock when the
 process ends, however it ends (SIGKILL too), so a lock whose flock is free is
 stale: its writer is gone, and the next writer takes it over (with a log
 message).  Where the file system has no flock, the lock's pid (and, on Linux,
@@ -176,7 +177,8 @@ class FileLock:
     def acquire(self) -> FileLock:
         for _ in range(20):
             try:
-                fd = os.open(self.file, os.O_RDWR | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o644)
+                if self._create():
+                    return self
             except FileExistsError:
                 if self._take_over():
                     return self
@@ -184,25 +186,53 @@ class FileLock:
             except OSError as err:
                 raise InputError(f"{self.file.parent}: cannot write here ({err.strerror})") \
                     from None
-            self._hold(fd, created=True)
-            return self
         raise self._busy(None)
 
-    def _hold(self, fd: int, created: bool) -> None:
+    def _create(self) -> bool:
+        """Create the lock file whole: written and flocked under a name of its own, then
+        hard-linked to its name (which fails if that exists), so that it is never seen
+        empty; where there are no hard links, created in place with O_CREAT | O_EXCL."""
+        flags = os.O_RDWR | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC
+        tmp = self.file.with_name(f".{self.file.name}.{os.getpid()}.{time.time_ns()}")
+        fd = os.open(tmp, flags, 0o644)
+        try:
+            self._fill(fd)
+            try:
+                os.link(tmp, self.file)
+            except FileExistsError:
+                raise
+            except OSError:  # no hard links here
+                os.close(fd)
+                fd = -1
+                fd = os.open(self.file, flags, 0o644)
+                try:
+                    self._fill(fd)
+                except BaseException:
+                    self.file.unlink(missing_ok=True)
+                    raise
+        except BaseException:
+            if fd >= 0:
+                os.close(fd)
+            raise
+        finally:
+            tmp.unlink(missing_ok=True)
+        self._own(fd)
+        return True
+
+    def _fill(self, fd: int) -> None:
+        """Take the flock of a lock file that is ours to take and write our content."""
         deadline = time.monotonic() + 2.0
         while _flock(fd, fcntl.LOCK_EX if fcntl else 0) is False:  # a reader's brief probe
             if time.monotonic() > deadline:
-                os.close(fd)
                 raise self._busy(None)
             time.sleep(0.01)
         try:
             os.ftruncate(fd, 0)
             os.pwrite(fd, self._content(), 0)
         except OSError as err:
-            os.close(fd)
-            if created:
-                self.file.unlink(missing_ok=True)
             raise InputError(f"{self.file.parent}: cannot write here ({err.strerror})") from None
+
+    def _own(self, fd: int) -> None:
         self.fd = fd
         _HELD.add(self.file.resolve())
 
@@ -236,7 +266,12 @@ class FileLock:
             return False
         log.warning("%s: taking over the lock of %s, which no longer runs", self.target,
                     holder or "a writer")
-        self._hold(fd, created=False)
+        try:
+            self._fill(fd)
+        except BaseException:
+            os.close(fd)
+            raise
+        self._own(fd)
         return True
 
     def release(self) -> None:
