@@ -12,6 +12,7 @@ import json
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -24,7 +25,7 @@ from helpers import CASES, cli_inprocess
 
 from granular_fv.errors import InputError
 from granular_fv.io.case import load_case
-from granular_fv.io.locks import FileLock, lock_path, writer_of
+from granular_fv.io.locks import FileLock, Holder, _alive, _start_ticks, lock_path, writer_of
 from granular_fv.io.snapshots import STATE_FIELDS, SnapshotWriter, open_snapshots
 from granular_fv.workflows.run import run
 
@@ -130,7 +131,7 @@ def test_existing_output_needs_overwrite(tmp_path):
     assert res.returncode == 2 and "output file exists; pass --overwrite" in res.stderr
     assert out.read_bytes() == before
     assert cli_inprocess(*args, "--overwrite").returncode == 0
-    assert not lock_path(out).exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["hs.h5"]  # no lock or temporary left
 
 
 # --- the lock file ------------------------------------------------------------------------
@@ -153,6 +154,21 @@ def test_stale_lock_of_a_dead_writer_is_taken_over(tmp_path, caplog):
     assert result.status == "steady_solve"
     assert f"taking over the lock of run (pid {pid} on host" in caplog.text
     assert not lock_path(out).exists()
+
+
+def test_without_flock_the_pid_tells(tmp_path):
+    """Where the file system has no flock, a lock of this host is live while its pid runs
+    (the same process: same start time), one of another host is taken as live."""
+    fd = os.open(tmp_path, os.O_RDONLY)
+    try:
+        me = Holder(os.getpid(), socket.gethostname(), "now", "run", _start_ticks(os.getpid()))
+        assert _alive(fd, me, None)
+        assert not _alive(fd, Holder(dead_pid(), me.host, "then", "run"), None)
+        assert not _alive(fd, Holder(os.getpid(), me.host, "then", "run", 1), None)  # reused
+        assert _alive(fd, Holder(1, "elsewhere", "then", "run"), None)
+        assert not _alive(fd, Holder(1, "elsewhere", "then", "run"), True)  # flock is free
+    finally:
+        os.close(fd)
 
 
 def test_lock_without_content_is_stale_only_when_old(tmp_path):
