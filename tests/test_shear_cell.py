@@ -288,3 +288,14 @@ def test_steady_residual_tells_a_steady_state_from_a_stalled_one():
     assert e.steady_rate(e.state, 1e-12, sim.scales, ts) > 1.0  # ... is not steady
     assert sim.run(write_initial=False) == "steady"
     assert e.steady_rate(e.state, sim.time, sim.scales, ts) < 1e-8
+
+
+def test_written_dissipation_is_the_energy_closures(tmp_path):
+    """With the energy closure of non-spherical grains on, the written dissipation is the
+    engine's Gamma: the steady energy balance of the written fields still closes."""
+    case = load_case(CASES / "shear_cell.toml",
+                     {**SMALL, "temperature.dissipation": [4.84, 1.27, 0.276, 0.0]})
+    result = run(case, tmp_path / "rods.h5")
+    assert result.status == "steady"
+    final = open_snapshots(tmp_path / "rods.h5").isel(time=-1)
+    assert_energy_balance(final, case)

@@ -106,6 +106,8 @@ class EngineModel:
         tau_faces = e.face_shear_stress(q, it)  # the discrete x-momentum fluxes
         out.update(derived_fields(q[NU], q[TEMP], q[A_ROWS].T, it.grad, e.material,
                                   self.shear_rate, 0.5 * (tau_faces[:-1] + tau_faces[1:])))
+        out["dissipation"] = e.energy_closure.dissipation(  # the engine's Gamma
+            it.cell_closures, q[NU], q[A_ROWS], e.material.aspect_ratio, e.material.nu_c)
         negative = out["production"] < 0
         if np.any(negative):  # possible for alpha > 1/2 in extension-dominated flow
             y = e.geometry.y[negative]
