@@ -11,14 +11,13 @@ message).  Where the file system has no flock, the lock's pid (and, on Linux,
 its start time) tells whether the writer still runs.  A second writer while the
 first lives is refused with :class:`~granular_fv.errors.InputError` (exit 2).
 
-HDF5 writer flags.  A file opened for (SWMR) writing carries flags in its
-superblock until it is closed; a writer that was killed leaves them set, and
-HDF5 then opens the file only in SWMR read mode, which retries damaged or
-truncated metadata for ever.  :func:`open_hdf5` opens a file in SWMR mode only
-while a live writer writes it; otherwise it checks the superblock (checksum, the
-file's size against its end-of-file address) and opens it without SWMR, a file
-with the flags set through a read-only view whose superblock has them cleared
-(the file itself is not changed), so that a damaged file fails at once.
+HDF5 writer flags.  A file open for (SWMR) writing has flags set in its
+superblock; a killed writer leaves them set, and HDF5 then opens the file only
+in SWMR mode, which retries damaged metadata for ever.  :func:`open_hdf5` uses
+SWMR only while a live writer writes the file; otherwise it checks the
+superblock (checksum, size against end-of-file address) and opens the file
+without SWMR (with flags set: through :class:`FlagsClearedView`), so that a
+damaged file fails at once.
 """
 
 from __future__ import annotations
@@ -67,9 +66,8 @@ class Holder:
     ticks: int | None = None  # Linux: the process's start time (clock ticks after boot)
 
     def __str__(self) -> str:
-        if self.pid < 0:
-            return f"a {self.what} that is starting"
-        return f"{self.what} (pid {self.pid} on host {self.host}, started {self.started})"
+        return (f"a {self.what} that is starting" if self.pid < 0 else
+                f"{self.what} (pid {self.pid} on host {self.host}, started {self.started})")
 
 
 def _start_ticks(pid: int) -> int | None:
@@ -121,8 +119,7 @@ def _flock(fd: int, how: int) -> bool | None:
 
 
 def _alive(fd: int, holder: Holder | None, locked: bool | None) -> bool:
-    """Does the writer of an existing lock file still run?  ``locked``: our flock try (a
-    writer holds its flock from just after creating the file until it ends)."""
+    """Does the writer of a lock file still run?  ``locked``: our try of its flock."""
     if locked is False:
         return True
     if holder is None:  # no content yet (being created), or garbage left by a crash
@@ -249,13 +246,7 @@ class FileLock:
         locked = _flock(fd, fcntl.LOCK_EX if fcntl else 0)
         holder = _read_holder(fd)
         if _alive(fd, holder, locked):
-            if locked:
-                fcntl.flock(fd, fcntl.LOCK_UN)  # let its writer take it
-            deadline = time.monotonic() + 1.0
-            while holder is None and time.monotonic() < deadline:  # being created: who?
-                time.sleep(0.02)
-                holder = _read_holder(fd)
-            os.close(fd)
+            os.close(fd)  # (and our flock, if taken: let its writer take it)
             raise self._busy(holder)
         try:
             same = os.path.samestat(os.fstat(fd), os.stat(self.file))
@@ -332,8 +323,7 @@ def lookup3(data: bytes, initval: int = 0) -> int:
         a = ((a - c) & m) ^ rot(c, 16); c = (c + b) & m  # noqa: E702
         b = ((b - a) & m) ^ rot(a, 19); a = (a + c) & m  # noqa: E702
         c = ((c - b) & m) ^ rot(b, 4); b = (b + a) & m  # noqa: E702
-        n -= 12
-        i += 3
+        n, i = n - 12, i + 3
     if n == 0:
         return c
     a, b, c = (a + words[i]) & m, (b + words[i + 1]) & m, (c + words[i + 2]) & m
@@ -347,47 +337,30 @@ def lookup3(data: bytes, initval: int = 0) -> int:
     return c
 
 
-class _FlagsClearedView(io.RawIOBase):
-    """A read-only view of a file whose first bytes (the superblock) are replaced."""
+class FlagsClearedView(io.FileIO):
+    """``path`` read-only, its superblock with the writer flags cleared (and its checksum
+    recomputed): HDF5 opens it without SWMR.  The file itself is not changed."""
 
-    def __init__(self, path, head: bytes):
-        self._f = open(path, "rb")  # noqa: SIM115 - closed with the view
-        self._head, self._pos = head, 0
-
-    def readable(self):
-        return True
-
-    def seekable(self):
-        return True
-
-    def seek(self, offset, whence=io.SEEK_SET):
-        self._pos = self._f.seek(offset, whence)
-        return self._pos
-
-    def tell(self):
-        return self._pos
+    def __init__(self, path, sb: dict):
+        super().__init__(path, "rb")
+        head = bytearray(sb["head"])
+        head[11] = 0
+        head[44:48] = lookup3(bytes(head[:44])).to_bytes(4, "little")
+        self._head = bytes(head)
 
     def readinto(self, buffer):
-        self._f.seek(self._pos)
-        n = self._f.readinto(buffer)
-        if self._pos < len(self._head):
-            k = min(n, len(self._head) - self._pos)
-            buffer[:k] = self._head[self._pos:self._pos + k]
-        self._pos += n
+        pos = self.tell()
+        n = super().readinto(buffer)
+        if n and pos < len(self._head):
+            k = min(n, len(self._head) - pos)
+            memoryview(buffer).cast("B")[:k] = self._head[pos:pos + k]
         return n
 
-    def close(self):
-        self._f.close()
-        super().close()
-
-
-def flags_cleared_view(path, sb: dict) -> io.RawIOBase:
-    """A read-only view of ``path`` with the writer flags of its superblock cleared (and
-    its checksum recomputed): HDF5 opens it without SWMR."""
-    head = bytearray(sb["head"])
-    head[11] = 0
-    head[44:48] = lookup3(bytes(head[:44])).to_bytes(4, "little")
-    return _FlagsClearedView(path, bytes(head))
+    def read(self, size=-1):
+        if self.tell() >= len(self._head):
+            return super().read(size)
+        buffer = bytearray(size if size >= 0 else os.fstat(self.fileno()).st_size)
+        return bytes(buffer[:self.readinto(buffer)])
 
 
 def unreadable(path: Path) -> str | None:
@@ -401,8 +374,7 @@ def unreadable(path: Path) -> str | None:
 
 def open_hdf5(path: Path, live: bool) -> tuple[h5py.File, io.RawIOBase | None]:
     """(h5py file, view to close after it, or None) for reading ``path``: SWMR only while
-    a live writer (``live``) has it open.  Raises ValueError (or h5py's error) for a
-    damaged file."""
+    a live writer (``live``) has it open.  ValueError (or h5py's error): damaged."""
     sb = superblock(path)
     if live and (sb is None or sb["flags"]):
         return h5py.File(path, "r", libver="latest", swmr=True), None
@@ -416,7 +388,7 @@ def open_hdf5(path: Path, live: bool) -> tuple[h5py.File, io.RawIOBase | None]:
         raise ValueError("not an HDF5 file")
     if sb is None or not sb["flags"]:
         return h5py.File(path, "r", libver="latest"), None
-    view = flags_cleared_view(path, sb)  # left by a killed writer: read without SWMR
+    view = FlagsClearedView(path, sb)  # left by a killed writer: read without SWMR
     try:
         return h5py.File(view, "r"), view
     except BaseException:
