@@ -12,6 +12,7 @@ docs/numerics.md.
 
 import numpy as np
 
+from granular_fv.errors import DivergenceError
 from granular_fv.numerics.fields import FIELDS
 from granular_fv.workflows.manufactured import ManufacturedState, steady_errors, transient_state
 
@@ -74,10 +75,15 @@ def test_optional_extensions_second_order():
     # each term matters: an engine without it misses the manufactured solution by far
     # more than the discretisation error
     exact = steady_errors(160, state, **EXTENSIONS)
+    # more than the discretisation error, or cannot reach a steady state at all (without
+    # D_A the source drives A until the steps collapse: exit 3 for a user)
     for name, off in (("orientation_diffusivity", 0.0), ("density_gradient_flux", False)):
-        missing = steady_errors(160, state, source_extensions=EXTENSIONS,
-                                **(EXTENSIONS | {name: off}))
-        assert missing.max() > 10 * exact.max(), (name, missing.max(), exact.max())
+        try:
+            missing = steady_errors(160, state, source_extensions=EXTENSIONS,
+                                    **(EXTENSIONS | {name: off})).max()
+        except DivergenceError:
+            missing = np.inf
+        assert missing > 10 * exact.max(), (name, missing, exact.max())
     grids = (80, 160, 320)
     errs = [steady_errors(n, state, **EXTENSIONS) for n in grids]
     l1 = np.array([e.mean(axis=1) for e in errs])

@@ -90,6 +90,9 @@ class EngineModel:
     def step(self, dt, t_new, scales):
         return self.engine.step(dt, t_new, scales)
 
+    def steady_rate(self, q, t, scales, time_scale) -> float:
+        return self.engine.steady_rate(q, t, scales, time_scale)
+
     def location(self, cell) -> str:
         return f"cell {cell} (y = {self.engine.geometry.y[cell]:.6g} m)"
 

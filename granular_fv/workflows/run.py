@@ -163,4 +163,7 @@ def _run_locked(case: Case, path: Path, lock: FileLock, restart: bool, quiet: bo
     with writer:
         status = sim.run(write_initial=not restart)
         final = problem.final_scalars(sim)
+        if status == "steady" and np.isfinite(sim.steady_residual):
+            final["steady_residual"] = sim.steady_residual
+            writer.file.attrs["steady_residual"] = sim.steady_residual
     return RunResult(path, status, sim.time, sim.step, final, sim.sweeps, sim.rejected)

@@ -47,6 +47,18 @@ from granular_fv.io.snapshots import SnapshotWriter
 
 log = logging.getLogger(__name__)
 
+#: A step below steady_tol is steady only if the residual of the steady equations, as a
+#: rate (the model's ``steady_rate``), is below max(STEADY_RESIDUAL_FACTOR steady_tol,
+#: STEADY_RESIDUAL_FLOOR).  The converged sweeps leave an update of ~sweep_tol, which the
+#: stiff rows (conduction, the pressure gradient) amplify in the residual: ~2x steady_tol at
+#: the bundled cells' steady states, ~7e-10 for the manufactured problem at steady_tol =
+#: 1e-13; a step that merely changed nothing (too small, or a stalled sweep) leaves O(1).
+STEADY_RESIDUAL_FACTOR = 100.0
+STEADY_RESIDUAL_FLOOR = 1e-6
+#: Watchdog: a run whose accepted steps stay below this fraction of the time scale for
+#: COLLAPSE_STEPS steps in a row has stalled (it would take ~1e9 steps per time scale).
+COLLAPSE_FRACTION = 1e-9
+COLLAPSE_STEPS = 100
 #: Step growth after a step that converged within the given number of sweeps.
 GROWTH = ((5, 4.0), (8, 2.5), (10, 1.5))
 MIN_DT_FRACTION = 1e-10  # give up when dt falls below this fraction of the first step
@@ -82,6 +94,8 @@ class Simulation:
         self.step = 0
         self.dt = schedule.dt
         self.rate = np.inf  # last scaled rate of change
+        self.steady_residual = float("nan")  # the steady residual as a rate, when checked
+        self._tiny_steps = 0  # accepted steps in a row below COLLAPSE_FRACTION time scales
         self.history: list[tuple[float, float, int, float]] = []  # (t, dt, sweeps, residual)
         self.rejected = 0  # steps retried with a smaller dt
         self.sweeps = 0  # sweeps of every step tried
@@ -109,6 +123,33 @@ class Simulation:
         every = self.schedule.output_every
         k = math.floor(self.time / every * (1 + 1e-12) + 1e-9) + 1
         return min(k * every, self.schedule.t_end)
+
+    def _watch_step_size(self, dt: float) -> None:
+        """Stop a run whose step size has collapsed (exit 3), the last state on disk."""
+        tiny = dt < COLLAPSE_FRACTION * self.schedule.time_scale
+        self._tiny_steps = self._tiny_steps + 1 if tiny else 0
+        if self._tiny_steps >= COLLAPSE_STEPS:
+            if self.writer is not None and self._last_written_time() != self.time:
+                self.write()
+            raise DivergenceError(self.time + dt, self.step + 1, "dt", "every cell",
+                                  f"the step size collapsed: {COLLAPSE_STEPS} steps in a row "
+                                  f"below {COLLAPSE_FRACTION:g} of the time scale "
+                                  f"{self.schedule.time_scale:.3g} s (dt = {dt:.3g} s); the "
+                                  f"sweeps cannot advance the solution (see solver.max_sweeps "
+                                  f"and solver.sweep_tol)")
+
+    def _steady_confirmed(self) -> bool:
+        """The steady equations' residual is small too (models with ``steady_rate``)."""
+        if not hasattr(self.model, "steady_rate"):
+            return True
+        self.steady_residual = self.model.steady_rate(self.model.state, self.time,
+                                                      self.scales, self.schedule.time_scale)
+        bound = max(STEADY_RESIDUAL_FACTOR * self.schedule.steady_tol, STEADY_RESIDUAL_FLOOR)
+        confirmed = self.steady_residual < bound
+        if not confirmed:
+            log.info("t = %.6g s: rate %.3g below steady_tol but steady residual %.3g: "
+                     "not steady", self.time, self.rate, self.steady_residual)
+        return confirmed
 
     def _rate(self, new, old, dt) -> float:
         if hasattr(self.model, "rate"):
@@ -156,6 +197,7 @@ class Simulation:
                     self._diverged(last_error, new, dt_try)
                 continue
             last_error = None
+            self._watch_step_size(dt_try)
             self.rate = self._rate(new, old, dt_try)
             self.time += dt_try
             self.step += 1
@@ -163,7 +205,7 @@ class Simulation:
             if dt_try == self.dt and not model.fixed_steps:
                 factor = next((f for limit, f in GROWTH if sweeps <= limit), 1.0)
                 self.dt = min(self.dt * factor, s.dt_max)
-            steady = s.steady_tol > 0 and self.rate < s.steady_tol
+            steady = s.steady_tol > 0 and self.rate < s.steady_tol and self._steady_confirmed()
             stop = "steady" if steady else next(
                 (r for r in (f(self) for f in self.callbacks) if r), None)
             if stop or self.time >= t_out * (1 - 1e-12):
