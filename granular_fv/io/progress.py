@@ -1,7 +1,16 @@
-"""Progress lines for long runs: step, time, dt, residual, wall time, ETA."""
+"""Progress lines for long runs: step, time, dt, residual, wall time, ETA.
+
+Two estimates of the time left, and the line says which it shows: "to t_end"
+extrapolates the simulated time linearly; "to steady" (runs that stop at steady
+state, ``steady_tol`` > 0) extrapolates the decay of the scaled rate of change
+towards ``steady_tol``, fitted as an exponential in wall time over the last
+updates.  The steady estimate is shown when the rate is falling and reaches
+the tolerance before t_end would.
+"""
 
 from __future__ import annotations
 
+import math
 import sys
 import time as _time
 
@@ -9,29 +18,54 @@ import time as _time
 class Progress:
     """Print a progress line at most every ``interval`` seconds of wall time."""
 
-    def __init__(self, t_start: float, t_end: float, interval: float = 2.0, stream=None):
+    def __init__(self, t_start: float, t_end: float, interval: float = 2.0, stream=None,
+                 steady_tol: float = 0.0):
         self.t_start, self.t_end, self.interval = t_start, t_end, interval
+        self.steady_tol = steady_tol
         self.stream = sys.stderr if stream is None else stream
         self.wall0 = _time.perf_counter()
         self.last = -float("inf")
+        self.rates: list[tuple[float, float]] = []  # (wall time, ln rate), recent updates
 
     @property
     def wall(self) -> float:
         return _time.perf_counter() - self.wall0
 
     def update(self, step: int, t: float, dt: float, residual: float = float("nan"),
-               force: bool = False, note: str = "") -> None:
+               force: bool = False, note: str = "", rate: float = float("nan")) -> None:
+        wall = self.wall
+        if rate > 0 and math.isfinite(rate):
+            self.rates = (self.rates + [(wall, math.log(rate))])[-8:]
         if self.interval <= 0 and not force:
             return
-        wall = self.wall
         if not force and wall - self.last < self.interval:
             return
         self.last = wall
-        done = (t - self.t_start) / max(self.t_end - self.t_start, 1e-300)
-        eta = wall * (1 - done) / done if done > 0 else float("inf")
+        eta, kind = self.estimate(t, wall)
         print(f"step {step:6d}  t = {t:.6e} s  dt = {dt:.3e} s  residual = "
-              f"{residual:.2e}  wall = {wall:7.2f} s  ETA = {eta:7.1f} s {note}",
+              f"{residual:.2e}  wall = {wall:7.2f} s  ETA = {eta:7.1f} s ({kind}) {note}",
               file=self.stream, flush=True)
+
+    def estimate(self, t: float, wall: float) -> tuple[float, str]:
+        """(seconds of wall time left, "to steady" or "to t_end")."""
+        done = (t - self.t_start) / max(self.t_end - self.t_start, 1e-300)
+        to_end = wall * (1 - done) / done if done > 0 else float("inf")
+        if self.steady_tol > 0 and len(self.rates) >= 3:
+            times, logs = zip(*self.rates, strict=True)
+            slope = _slope(times, logs)
+            if slope < 0:
+                left = (logs[-1] - math.log(self.steady_tol)) / -slope
+                if 0 <= left < to_end:
+                    return left, "to steady"
+        return to_end, "to t_end"
+
+
+def _slope(x, y) -> float:
+    """Least-squares slope of y against x (0 for a degenerate x)."""
+    n = len(x)
+    mx, my = sum(x) / n, sum(y) / n
+    sxx = sum((a - mx) ** 2 for a in x)
+    return sum((a - mx) * (b - my) for a, b in zip(x, y, strict=True)) / sxx if sxx > 0 else 0.0
 
 
 def note(text: str, stream=None) -> None:

@@ -165,7 +165,7 @@ class Simulation:
         if write_initial:
             model.check(model.state, self.time, self.step)
             self.write()
-        progress = Progress(self.time, s.t_end, s.progress_interval)
+        progress = Progress(self.time, s.t_end, s.progress_interval, steady_tol=s.steady_tol)
         wall0 = _time.perf_counter()
         dt_min = s.dt * MIN_DT_FRACTION
         status = "end_time"
@@ -211,7 +211,7 @@ class Simulation:
             if stop or self.time >= t_out * (1 - 1e-12):
                 self.write()
             progress.update(self.step, self.time, dt_try, residual,
-                            note=f"sweeps {sweeps} rate {self.rate:.2e}")
+                            note=f"sweeps {sweeps} rate {self.rate:.2e}", rate=self.rate)
             if stop:
                 status = stop
                 break

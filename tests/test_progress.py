@@ -1,0 +1,28 @@
+"""Progress lines: the ETA says what it estimates, and the steady estimate follows the decay."""
+
+import io
+import math
+
+from granular_fv.io.progress import Progress
+
+
+def test_steady_estimate_extrapolates_the_rate_decay():
+    """A rate falling as exp(-wall) from 1 reaches 1e-10 at wall = ln(1e10) = 23.0 s."""
+    p = Progress(0.0, 1000.0, interval=0.0, stream=io.StringIO(), steady_tol=1e-10)
+    p.rates = [(w, -w) for w in (1.0, 2.0, 3.0, 4.0)]
+    left, kind = p.estimate(t=1.0, wall=4.0)
+    assert kind == "to steady"
+    assert left == math.log(1e10) - 4.0
+
+
+def test_t_end_estimate_without_a_falling_rate():
+    p = Progress(0.0, 10.0, interval=0.0, stream=io.StringIO(), steady_tol=1e-10)
+    p.rates = [(w, 0.0) for w in (1.0, 2.0, 3.0)]  # not decaying
+    assert p.estimate(t=2.5, wall=1.0) == (3.0, "to t_end")
+
+
+def test_line_names_the_estimate():
+    stream = io.StringIO()
+    p = Progress(0.0, 10.0, interval=1e-9, stream=stream, steady_tol=0.0)
+    p.update(1, 5.0, 0.1, 1e-3, force=True, rate=1e-2)
+    assert "(to t_end)" in stream.getvalue()
