@@ -26,3 +26,21 @@ def test_line_names_the_estimate():
     p = Progress(0.0, 10.0, interval=1e-9, stream=stream, steady_tol=0.0)
     p.update(1, 5.0, 0.1, 1e-3, force=True, rate=1e-2)
     assert "(to t_end)" in stream.getvalue()
+
+
+def test_theta_of_an_isotropic_state_is_undefined(tmp_path):
+    """phi = 0: A stays isotropic (S = 2e-16); theta is NaN in the file, with the reason in
+    its attribute, and `info` says "undefined (isotropic)" instead of a spurious angle."""
+    import numpy as np
+    from helpers import CASES, cli_inprocess
+
+    from granular_fv import load_case, open_snapshots, run
+
+    out = tmp_path / "iso.h5"
+    run(load_case(CASES / "homogeneous_shear.toml", {"orientation.phi": 0.0,
+                                                     "run.method": "steady"}), out)
+    ds = open_snapshots(out)
+    assert float(ds["S"][-1]) < 1e-10 and np.isnan(float(ds["theta"][-1]))
+    assert "isotropic" in ds["theta"].attrs["long_name"]
+    res = cli_inprocess("info", out)
+    assert res.returncode == 0 and "undefined (isotropic)" in res.stdout

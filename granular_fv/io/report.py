@@ -38,7 +38,11 @@ def info_text(path) -> str:
     last = ds.isel(time=-1)
     for name in SUMMARY_FIELDS:
         if name in last:
-            v = np.asarray(last[name])
+            v = np.asarray(last[name], dtype=float)
+            if name == "theta" and not np.any(np.isfinite(v)):
+                lines.append(f"  {name:15s} undefined (isotropic)")
+                continue
+            v = v[np.isfinite(v)] if name == "theta" else v
             lines.append(f"  {name:15s} {v.min(): .6g} / {v.mean(): .6g} / {v.max(): .6g} "
                          f"[{last[name].attrs.get('units', '')}]")
     walls = [name for name in last.data_vars if name.startswith("wall_")]

@@ -66,7 +66,8 @@ STATE_FIELDS = (
 )
 DERIVED_FIELDS = (
     FieldSpec("S", "1", "alignment: largest eigenvalue of (3/2) A'"),
-    FieldSpec("theta", "degree", "angle of the director from x in the x-y plane"),
+    FieldSpec("theta", "degree", "angle of the director from x in the x-y plane (NaN where "
+              "A is isotropic, S < 1e-10: the director is undefined)"),
     FieldSpec("p", "Pa", "particle pressure"),
     FieldSpec("tau", "Pa", "shear stress -sigma_xy"),
     FieldSpec("sigma_yy", "Pa", "normal stress sigma_yy (compressive positive)"),

@@ -10,6 +10,9 @@ from granular_fv.physics.orientation import alignment
 from granular_fv.physics.stress import stress, stress_working
 from granular_fv.physics.tensors import kinematics, unpack_orientation
 
+#: Below this S the orientation is isotropic and theta is undefined (written as NaN).
+ISOTROPIC_ALIGNMENT = 1e-10
+
 
 def derived_fields(nu, temperature, a_components, velocity_gradient, material: Material,
                    shear_rate: float, shear_stress=None) -> dict[str, np.ndarray]:
@@ -31,6 +34,8 @@ def derived_fields(nu, temperature, a_components, velocity_gradient, material: M
                    closures.bulk_viscosity(nu, temperature, m), m.alpha)
     tau = -sigma[..., 0, 1] if shear_stress is None else np.asarray(shear_stress, dtype=float)
     s, _, theta = alignment(a)
+    # the director of an isotropic A is undefined: theta is NaN there (S = 0 to round-off)
+    theta = np.where(s > ISOTROPIC_ALIGNMENT, theta, np.nan)
     stress_scale = m.density * (m.diameter * shear_rate) ** 2
     return {
         "S": s,
