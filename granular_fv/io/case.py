@@ -13,27 +13,52 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import stat
 import tomllib
 from pathlib import Path
 from typing import Any
 
 from granular_fv.io import schema
 from granular_fv.io.schema import BOUNDARY_SIDES, CASE_KINDS, LAYOUT, SECTIONS  # noqa: F401
-from granular_fv.io.validation import Case, _build, _Input, replace_case, validate  # noqa: F401
-from granular_fv.io.values import CaseError, _fmt_range  # noqa: F401
+from granular_fv.io.validation import (  # noqa: F401
+    Case,
+    _build,
+    _cross_checks,
+    _Input,
+    replace_case,
+    validate,
+)
+from granular_fv.io.values import CaseError, _check_value, _fields, _fmt_range, show  # noqa: F401
+
+#: The largest TOML file read (case, study or parameter file) [bytes].
+MAX_FILE_BYTES = 10 * 2**20
 
 
 def parse_override(text: str) -> tuple[str, Any]:
     """``"section.key=value"`` (also ``boundaries.SIDE.key=value``) -> (name, value); the
     value is read as TOML, or taken as a string if it is not valid TOML."""
     if "=" not in text:
-        raise CaseError(f"--set {text!r}: expected section.key=value")
+        raise CaseError(f"--set {show(text)}: expected section.key=value")
     name, value = text.split("=", 1)
     try:
-        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+        parsed = tomllib.loads(f"v = {value.strip()}")
     except tomllib.TOMLDecodeError:
-        parsed = value.strip()
-    return name.strip(), parsed
+        parsed = {}
+    except (RecursionError, ValueError) as err:
+        raise CaseError(f"--set {show(name.strip())}={show(value.strip())}: not a value: "
+                        f"{_toml_problem(err)}") from None
+    # one TOML value, else the text itself (also a text that is more than one TOML line)
+    return name.strip(), parsed["v"] if list(parsed) == ["v"] else value.strip()
+
+
+def _toml_problem(err: Exception) -> str:
+    """What a TOML parser's RecursionError or ValueError means, in one line."""
+    if isinstance(err, RecursionError):
+        return "arrays or inline tables nested too deeply"
+    if "integer string conversion" in str(err):
+        return "an integer of more than 4300 digits"
+    return show(str(err), 200).strip("'\"")
 
 
 def apply_overrides(raw: dict, overrides: dict[str, Any], source: str) -> None:
@@ -57,13 +82,35 @@ def apply_overrides(raw: dict, overrides: dict[str, Any], source: str) -> None:
 
 
 def read_toml(path: Path, what: str = "case") -> dict:
-    """Parse a TOML file; a missing or malformed file is a CaseError naming it."""
+    """Parse a TOML file; a missing, unreadable (a directory, a symlink loop, ...), too large
+    (:data:`MAX_FILE_BYTES`), non-UTF-8 or malformed file is a CaseError naming it."""
     try:
-        return tomllib.loads(Path(path).read_text())
+        regular, data = stat.S_ISREG(os.stat(path).st_mode), b""  # no FIFO, no /dev/zero
+        if regular:
+            with open(path, "rb") as f:
+                data = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise CaseError(f"{path}: no such {what} file") from None
+    except (OSError, ValueError) as err:  # a symlink loop, no permission, a NUL in the name
+        raise CaseError(f"{path}: cannot read the {what} file: "
+                        f"{getattr(err, 'strerror', None) or err}") from None
+    if not regular:
+        kind = "a directory" if os.path.isdir(path) else "not a regular file"
+        raise CaseError(f"{path}: {kind}, not a {what} file")
+    if len(data) > MAX_FILE_BYTES:
+        raise CaseError(f"{path}: larger than {MAX_FILE_BYTES // 2**20} MiB, not a {what} file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = data[:err.start].count(b"\n") + 1
+        raise CaseError(f"{path}: not UTF-8 text: byte 0x{data[err.start]:02x} in line {line} "
+                        f"(TOML files are UTF-8)") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise CaseError(f"{path}: not valid TOML: {err}") from None
+    except (RecursionError, ValueError) as err:
+        raise CaseError(f"{path}: not valid TOML: {_toml_problem(err)}") from None
 
 
 def overrides_from_file(path: str | Path) -> dict[str, Any]:
@@ -88,6 +135,25 @@ def load_case(path: str | Path, overrides: dict[str, Any] | list[str] | None = N
     if isinstance(overrides, list):
         overrides = dict(parse_override(o) for o in overrides)
     return _build(_Input.read(read_toml(Path(path)), str(path), overrides=overrides))
+
+
+def replace_keys(case: Case, overrides: dict[str, Any]) -> Case:
+    """``case.replace(overrides)``, the same case, faster for overrides of keys named
+    ``section.key`` (not of [case] or the walls) that apply to the case's kind: only their
+    values are checked, then the cross-checks.  Any other override goes through
+    :meth:`Case.replace`, whose messages name what is wrong.  (Study points.)"""
+    changes: dict[str, dict] = {}
+    for name, value in overrides.items():
+        section, _, k = str(name).partition(".")
+        if section in ("case", "boundaries") or section not in LAYOUT or \
+                k not in schema.applicable_keys(case.kind, section):
+            return case.replace(overrides)
+        changes.setdefault(section, {})[k] = _check_value(case.source, name, value,
+                                                          _fields(LAYOUT[section])[k])
+    new = dataclasses.replace(case, **{s: dataclasses.replace(getattr(case, s), **kv)
+                                       for s, kv in changes.items()})
+    _cross_checks(new, _Input(case.source))
+    return new
 
 
 def case_from_json(text: str, source: str) -> Case:

@@ -96,13 +96,18 @@ class CaseSection:
 class MaterialSection:
     """Grain properties (granular_fv.physics.material.Material)."""
 
-    density: float = key(low=0.0, low_open=True, unit="kg/m^3", doc="particle density rho_p")
-    diameter: float = key(low=0.0, low_open=True, unit="m", doc="volume-equivalent diameter d_v")
+    density: float = key(low=1e-3, high=1e5, unit="kg/m^3",
+                         doc="particle density rho_p (foams to beyond tungsten; 1 for "
+                             "nondimensional runs)")
+    diameter: float = key(low=1e-7, high=1.0, unit="m",
+                          doc="volume-equivalent diameter d_v (0.1 um to 1 m)")
     restitution: float = key(0.95, low=0.0, high=1.0, low_open=True,
-                             doc="normal restitution e_n")
-    aspect_ratio: float = key(0.0, low=-1.0, high=1.0, low_open=True, high_open=True,
-                              doc="r_g = (l - d)/(l + d)")
-    alpha: float = key(1.0, high=1.0, doc="stress-orientation parameter (Eq. 4, <= 1 by Eq. 7)")
+                             doc="normal restitution e_n (small e_n: stiff and slow runs)")
+    aspect_ratio: float = key(0.0, low=-0.99, high=0.99,
+                              doc="r_g = (l - d)/(l + d) (|r_g| <= 0.99: l/d or d/l up to "
+                                  "199)")
+    alpha: float = key(1.0, low=-10.0, high=1.0,
+                       doc="stress-orientation parameter (Eq. 4, <= 1 by Eq. 7)")
     nu_c: float = key(0.67, low=0.4, high=1.0, low_open=True, high_open=True,
                       doc="critical volume fraction of g0")
 
@@ -116,16 +121,17 @@ class OrientationSection:
                                       '[a1, a2, a3, a4] (8 numbers: prolate, then oblate), or a '
                                       'table: rows [r_g, phi] or [nu, r_g, phi] (homogeneous_shear '
                                       'only)')
-    psi: float | str | list = key("fit", low=0.0,
+    psi: float | str | list = key("fit", low=0.0, high=1e10,
                                   doc='"fit" (the Fig. 2 form), a number >= 0, the form\'s '
                                       '[b1, b2, b3], or a table: rows [r_g, psi] or '
-                                      '[nu, r_g, psi] (psi > 0)')
+                                      '[nu, r_g, psi] (psi > 0); at most 1e10 at the case\'s '
+                                      'nu and r_g')
     initial: list | str = key("isotropic",
                               doc='"isotropic", [Axx, Ayy, Axy, Axz, Ayz] or a 3x3 table '
                                   '(tr A = 1, A >= 0)')
     diffusivity: float = key(0.0, low=0.0, unit="m^2/s",
                              doc="orientational diffusion D_A in Eq. 10 (optional extension; "
-                                 "0: off)")
+                                 "0: off; at most 1 m^2/s)")
 
 
 @dataclass(frozen=True)
@@ -133,10 +139,10 @@ class TemperatureSection:
     """Granular temperature: evolved by the energy balance or prescribed."""
 
     mode: str = key("balance", choices=("balance", "prescribed"), doc="energy balance or fixed")
-    tstar: float | None = key(None, low=0.0, low_open=True,
+    tstar: float | None = key(None, low=1e-6, high=1e8,
                               doc="T/(d gamma_dot)^2 held in prescribed mode (shear cell: "
                                   "at the nominal U/H)")
-    initial_tstar: float = key(1.0, low=0.0, low_open=True,
+    initial_tstar: float = key(1.0, low=1e-6, high=1e8,
                                doc="initial T/(d gamma_dot)^2 (balance mode)")
     density_gradient_flux: bool = key(False, doc="add the heat flux -rho_p d f5 T^(3/2) grad nu "
                                                  "(Garzo-Dufty; optional, off by default)")
@@ -150,11 +156,13 @@ class TemperatureSection:
 class FlowSection:
     """Imposed flow."""
 
-    shear_rate: float = key(100.0, low=0.0, low_open=True, unit="1/s",
+    shear_rate: float = key(100.0, low=1e-6, high=1e6, unit="1/s",
                             doc="imposed shear rate gamma_dot")
-    nu: float = key(0.5, low=0.0, low_open=True, doc="volume fraction (shear cell: the mean)")
-    wall_speed: float = key(1.0, low=0.0, low_open=True, unit="m/s",
-                            doc="U: the walls move at -U/2 (y = 0) and +U/2 (y = H)")
+    nu: float = key(0.5, low=1e-3, high=1.0, high_open=True,
+                    doc="volume fraction (shear cell: the mean), below material.nu_c")
+    wall_speed: float = key(1.0, low=0.0, low_open=True, high=1e3, unit="m/s",
+                            doc="U: the walls move at -U/2 (y = 0) and +U/2 (y = H); U/H in "
+                                "[1e-6, 1e6] 1/s")
     initial_perturbation: float = key(0.0, low=0.0, high=0.5,
                                       doc="relative amplitude of the initial cosine "
                                           "perturbation of nu and T")
@@ -164,9 +172,10 @@ class FlowSection:
 class GridSection:
     """Mesh."""
 
-    ny: int = key(200, low=1, doc="cells across the gap (y)")
+    ny: int = key(200, low=1, high=100_000, doc="cells across the gap (y), at least 2")
     nx: int = key(1, low=1, doc="cells along the flow (x), 1 for 1D")
-    height: float = key(0.02, low=0.0, low_open=True, unit="m", doc="gap H")
+    height: float = key(0.02, low=0.0, low_open=True, high=100.0, unit="m",
+                        doc="gap H, at least 2 particle diameters")
 
 
 @dataclass(frozen=True)
@@ -184,7 +193,7 @@ class BoundarySection:
                                         "temperature": ("johnson_jackson",)})
     temperature: str = key("adiabatic", choices=("adiabatic", "fixed", "johnson_jackson"),
                            doc="energy condition")
-    wall_temperature: float = key(1e-4, low=0.0, low_open=True, unit="m^2/s^2",
+    wall_temperature: float = key(1e-4, low=0.0, low_open=True, high=1e4, unit="m^2/s^2",
                                   doc="T at the wall", only_with={"temperature": ("fixed",)})
     wall_restitution: float = key(0.9, low=0.0, high=1.0, doc="Johnson-Jackson e_w",
                                   only_with={"temperature": ("johnson_jackson",)})
@@ -231,7 +240,7 @@ class Boundaries:
 class GravitySection:
     """Body force."""
 
-    magnitude: float = key(0.0, low=0.0, unit="m/s^2", doc="|g|")
+    magnitude: float = key(0.0, low=0.0, high=1e4, unit="m/s^2", doc="|g| (up to about 1000 g)")
     incline_deg: float = key(0.0, low=-90.0, high=90.0, unit="deg",
                              doc="angle of the base from horizontal")
 
@@ -242,13 +251,13 @@ class RunSection:
 
     method: str = key("transient", choices=("transient", "steady"),
                       doc="time integration or direct steady solve")
-    t_end: float = key(1.0, low=0.0, low_open=True, unit="s", doc="end time")
-    dt: float = key(1e-4, low=0.0, low_open=True, unit="s", doc="first time step")
-    dt_max: float = key(1.0, low=0.0, low_open=True, unit="s", doc="largest time step")
+    t_end: float = key(1.0, low=1e-9, high=1e12, unit="s", doc="end time")
+    dt: float = key(1e-4, low=1e-12, unit="s", doc="first time step, at most run.t_end")
+    dt_max: float = key(1.0, low=1e-12, unit="s", doc="largest time step")
     steady_tol: float = key(1e-9, low=0.0,
                             doc="stop when max |d field/dt| * t_scale / scale < this (0: never)")
     max_wall_time: float = key(3600.0, low=0.0, low_open=True, unit="s", doc="wall-time limit")
-    max_steps: int = key(100000, low=1, doc="step limit")
+    max_steps: int = key(100000, low=1, high=10**9, doc="step limit")
 
 
 @dataclass(frozen=True)
@@ -256,7 +265,8 @@ class OutputSection:
     """Snapshots."""
 
     every: float = key(0.01, low=0.0, low_open=True, unit="s",
-                       doc="simulated time between snapshots")
+                       doc="simulated time between snapshots (run.t_end / every <= 1e6 "
+                           "snapshots)")
     progress: float = key(2.0, low=0.0, unit="s", doc="wall time between progress lines (0: off)")
     exact_times: bool = key(False, doc="shorten steps to land on output times")
 
@@ -268,7 +278,7 @@ class SolverSection:
     sweep_tol: float = key(1e-6, low=0.0, low_open=True,
                            doc="sweeps stop when the scaled update is below this and below "
                                "1% of the step's change")
-    max_sweeps: int = key(12, low=1, doc="sweeps per step before the step is cut")
+    max_sweeps: int = key(12, low=1, high=1000, doc="sweeps per step before the step is cut")
     assembly: str = key("block", choices=("block", "terms"),
                         doc="matrix assembly: one block-assembled FiPy term (fast) or FiPy's "
                             "generic terms (the reference; same matrix, slower)")

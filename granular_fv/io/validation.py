@@ -39,13 +39,17 @@ from granular_fv.io.schema import (
     orientation_components,
 )
 from granular_fv.io.values import (
+    MAX_PSI,
     CaseError,
+    _check_magnitudes,
     _check_name,
     _check_section,
     _check_value,
     _fields,
     _fmt_range,
     _table,
+    show,
+    show_name,
 )
 from granular_fv.physics.energy_closure import SPHERE, EnergyClosure, closure_problem
 from granular_fv.physics.material import Material
@@ -190,7 +194,7 @@ class _Input:
                 for bk, bv in _table(source, f"boundaries.{k}", v).items():
                     data.set(f"boundaries.{k}.{bk}", bv, written)
         for name, value in (overrides or {}).items():
-            data.set(name, value, what=f"override {name!r}: ")
+            data.set(name, value, what=f"override {show(str(name))}: ")
         return data
 
     def check_side(self, side: str, what: str) -> None:
@@ -203,20 +207,21 @@ class _Input:
         depth = 3 if parts[0] == "boundaries" else 2
         form = "boundaries.SIDE.key (SIDE bottom or top)" if depth == 3 else "section.key"
         if len(parts) < depth:
-            raise CaseError(f"{src}: {what or repr(name) + ': '}expected {form}")
+            raise CaseError(f"{src}: {what or show(str(name)) + ': '}expected {form}")
         _check_section(src, what, parts[0])
         if depth == 3:
             self.check_side(parts[1], what)
         if len(parts) > depth:
-            raise CaseError(f"{src}: {what or repr(name) + ': '}{'.'.join(parts[:depth])} is "
-                            f"a key, not a table; expected {form}")
+            raise CaseError(f"{src}: {what or show(str(name)) + ': '}"
+                            f"{show_name('.'.join(parts[:depth]))} is a key, not a table; "
+                            f"expected {form}")
         label, k = ".".join(parts[:-1]), parts[-1]
         cls = schema.BoundarySection if depth == 3 else SECTIONS[parts[0]]
         if k not in _fields(cls):
-            close = difflib.get_close_matches(k, _fields(cls), n=1)
+            close = difflib.get_close_matches(k, _fields(cls), n=1) if len(k) < 80 else []
             hint = f" (did you mean {label}.{close[0]}?)" if close else ""
-            raise CaseError(f"{src}: {what}unknown key {name}{hint}; allowed in [{label}]: "
-                            f"{', '.join(_fields(cls))}")
+            raise CaseError(f"{src}: {what}unknown key {show_name(name)}{hint}; allowed in "
+                            f"[{label}]: {', '.join(_fields(cls))}")
         paths = ([("boundaries", side, schema.WALLS_ALIASES.get(k, k)) for side in BOUNDARY_SIDES]
                  if parts[0] == "walls" else [tuple(parts)])
         for path in paths:
@@ -283,24 +288,24 @@ def _boundary(data: _Input, side: str, values: dict) -> schema.BoundarySection:
         now = ", ".join(f"{data.name(('boundaries', side, c), name)} = "
                         f"{json.dumps(getattr(wall, c))}" for c in cond)
         raise CaseError(f"{data.source}: key {name} applies only with {need}; here {now}, so "
-                        f"{name} = {values[k]!r} would have no effect")
+                        f"{name} = {show(values[k])} would have no effect")
     return schema.BoundarySection(**values)
 
 
 def _check_orientation_key(src: str, name: str, value) -> None:
     why = schema.orientation_problem(value)
     if why:
-        raise CaseError(f"{src}: key {name} = {value!r}: {why}")
+        raise CaseError(f"{src}: key {name} = {show(value)}: {why}")
 
 
 def _cross_checks(c: Case, data: _Input) -> None:
     src = c.source
     if c.flow.nu >= c.material.nu_c:
-        raise CaseError(f"{src}: key flow.nu = {c.flow.nu!r}: must be in (0, material.nu_c = "
-                        f"{c.material.nu_c:g})")
+        raise CaseError(f"{src}: key flow.nu = {show(c.flow.nu)}: must be in (0, "
+                        f"material.nu_c = {c.material.nu_c:g})")
     if c.temperature.mode == "prescribed" and c.temperature.tstar is None:
         raise CaseError(f"{src}: key temperature.tstar is required when temperature.mode = "
-                        f"\"prescribed\" (a number in (0, inf))")
+                        f"\"prescribed\" (a number in [1e-06, 1e+08])")
     if c.material.restitution == 1.0 and c.temperature.mode == "balance" \
             and c.kind == "homogeneous_shear" and c.run.method == "steady":
         raise CaseError(f"{src}: key material.restitution = 1.0: a steady sheared state needs "
@@ -312,10 +317,11 @@ def _cross_checks(c: Case, data: _Input) -> None:
                                c.boundary(side).wall_orientation)
     if c.kind == "shear_cell" and c.grid.ny < 2:
         raise CaseError(f"{src}: key grid.ny = {c.grid.ny}: a shear cell needs at least two "
-                        f"cells between its walls, must be in [2, inf)")
+                        f"cells between its walls, must be in [2, 100000]")
     if c.grid.nx != 1:
-        raise CaseError(f"{src}: key grid.nx = {c.grid.nx}: 2D cases are not available yet, "
-                        f"must be 1")
+        raise CaseError(f"{src}: key grid.nx = {show(c.grid.nx)}: 2D cases are not available "
+                        f"yet, must be 1")
+    _check_magnitudes(c)
     if c.output.every > c.run.t_end:
         log.info("output.every > run.t_end: only the first and last states are written")
     _check_orientation_parameters(c)
@@ -337,12 +343,13 @@ def _check_orientation_parameters(c: Case) -> None:
         if isinstance(value, list) and value and not isinstance(value[0], list):
             if not (len(value) in counts and all(type(v) in (int, float) and np.isfinite(v)
                                                  for v in value)):
-                raise CaseError(f"{src}: key orientation.{symbol} = {value!r}: the "
+                raise CaseError(f"{src}: key orientation.{symbol} = {show(value)}: the "
                                 f"coefficients of the Fig. 2 form are "
                                 f"{' or '.join(map(str, counts))} numbers, a table is a list "
                                 f"of rows")
         why = table_problem(value, symbol, c.material.nu_c)
         if why:
+            why = why.replace(repr(value), show(value)) if isinstance(value, list) else why
             raise CaseError(f"{src}: key orientation.{symbol}: {why}")
     model, r, nu = c.orientation_model(), c.material.aspect_ratio, c.flow.nu
     if model.alignment_depends_on_nu and c.kind != "homogeneous_shear":
@@ -354,15 +361,16 @@ def _check_orientation_parameters(c: Case) -> None:
         if isinstance(table, ParameterTable) and not table.covers(nu, r):
             log.warning("%s: orientation.%s: (nu, r_g) = (%g, %g) is outside the table; "
                         "its end intervals are extrapolated linearly", src, symbol, nu, r)
-    phi, psi = float(model.alignment(r, nu)), float(model.relaxation(nu, r))
-    if not (abs(phi) <= 1.0 and psi >= 0.0):
+    with np.errstate(all="ignore"):
+        phi, psi = float(model.alignment(r, nu)), float(model.relaxation(nu, r))
+    if not (abs(phi) <= 1.0 and 0.0 <= psi <= MAX_PSI):
         raise CaseError(f"{src}: keys orientation.phi, orientation.psi: give phi = {phi:g}, "
                         f"psi = {psi:g} at (nu, r_g) = ({nu:g}, {r:g}); need |phi| <= 1, "
-                        f"psi >= 0")
+                        f"0 <= psi <= {MAX_PSI:g}")
     why = closure_problem(c.temperature.dissipation)
     if why:
         raise CaseError(f"{src}: key temperature.dissipation = "
-                        f"{c.temperature.dissipation!r}: {why}")
+                        f"{show(c.temperature.dissipation)}: {why}")
 
 
 def validate(raw: dict[str, Any], source: str = "<case>") -> Case:
