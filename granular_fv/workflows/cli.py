@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
+import re
 import sys
 
 from granular_fv.errors import DivergenceError, InputError
@@ -17,23 +19,30 @@ from granular_fv.io.case import (
     load_case,
     overrides_from_file,
     parse_override,
+    show,
 )
 
 EXIT_INPUT, EXIT_DIVERGED = 2, 3
 
 
+def _overrides(args) -> dict:
+    """The case keys of --set-file (in order) and --set (last)."""
+    overrides = {}
+    for path in args.set_file:
+        overrides.update(overrides_from_file(path))
+    overrides.update(dict(parse_override(s) for s in args.set))
+    return overrides
+
+
 def _cmd_run(args) -> int:
     from granular_fv.workflows.run import run
 
-    overrides = {}
-    for path in args.set_file:  # files first, in order; --set last
-        overrides.update(overrides_from_file(path))
-    overrides.update(dict(parse_override(s) for s in args.set))
-    case = load_case(args.case, overrides)
+    case = load_case(args.case, _overrides(args))
     output = args.restart if args.restart else args.output
     if args.restart and args.output and args.output != args.restart:
         raise InputError("-o and --restart name different files; a restart appends to its file")
-    result = run(case, output, overwrite=args.overwrite, restart=bool(args.restart))
+    result = run(case, output, overwrite=args.overwrite, restart=bool(args.restart),
+                 quiet=args.quiet)
     cut = f" ({result.rejected} cut and retried)" if result.rejected else ""
     print(f"{result.path}: {result.status} at t = {result.time:.6g} s after {result.steps} "
           f"steps{cut}")
@@ -62,10 +71,33 @@ def _cmd_keys(_args) -> int:
     return 0
 
 
+_SCHEDULER = re.compile(r"(?:(?:tcp|tls|ucx|ws|wss)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)"
+                        r":(\d{1,5})|inproc://\S+")
+
+
+def check_scheduler_address(address: str) -> None:
+    """A Dask scheduler address PROTOCOL://HOST:PORT (or HOST:PORT), checked before any
+    connection is tried; InputError otherwise."""
+    match = _SCHEDULER.fullmatch(address)
+    if not match or (match.group(1) is not None and not 0 < int(match.group(1)) < 65536):
+        raise InputError(f"--scheduler {show(address)}: expected a Dask scheduler address "
+                         f"PROTOCOL://HOST:PORT (protocol tcp, tls, ucx, ws or wss; port 1 to "
+                         f"65535), e.g. tcp://10.0.0.5:8786")
+
+
+
 def _cmd_study(args) -> int:
     from granular_fv.workflows.study import main as study_main
+    from granular_fv.workflows.study_files import command_line
 
-    return study_main(args)
+    if args.scheduler is not None:
+        check_scheduler_address(args.scheduler)
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers {args.workers}: must be a whole number in [1, inf)")
+    if args.max_points is not None and args.max_points < 1:
+        raise InputError(f"--max-points {args.max_points}: must be a whole number in [1, inf)")
+    with command_line(_overrides(args), args.max_points):
+        return study_main(args)
 
 
 def _cmd_fit(args) -> int:
@@ -74,21 +106,36 @@ def _cmd_fit(args) -> int:
     return fit_main(args)
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line (exit code 2), like every other input error."""
+
+    def error(self, message):
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {_one_line(message)} (see {self.prog} "
+                              f"--help)\n")
+
+
+def _case_options(parser, which: str) -> None:
+    """--set and --set-file: case keys over those of ``which``."""
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help=f"override a key of {which} (repeatable; applied after "
+                             f"--set-file)")
+    parser.add_argument("--set-file", action="append", default=[], metavar="FILE.toml",
+                        help=f"override keys of {which} with those of a TOML fragment, e.g. "
+                             f"the parameters.toml of granular-fv fit (repeatable, in order)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="granular-fv", description=__doc__.splitlines()[0])
+    p = _Parser(prog="granular-fv", description=__doc__.splitlines()[0])
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run a case to an HDF5 snapshot file")
     r.add_argument("case", help="case file (TOML)")
     r.add_argument("-o", "--output", help="snapshot file (default: CASE stem + .h5)")
-    r.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override a case key (repeatable; applied after --set-file)")
-    r.add_argument("--set-file", action="append", default=[], metavar="FILE.toml",
-                   help="override case keys with those of a TOML fragment, e.g. the "
-                        "parameters.toml of granular-fv fit (repeatable, in order)")
+    _case_options(r, "the case")
     r.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     r.add_argument("--restart", metavar="OUT.h5", help="continue the run stored in OUT.h5")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     r.set_defaults(func=_cmd_run)
 
     i = sub.add_parser("info", help="case, grid, times and final diagnostics of a file")
@@ -111,6 +158,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--retry-failed", action="store_true",
                    help="re-run points recorded as failed (default: keep their record)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
+    _case_options(s, "the base case (after the study's [set])")
+    s.add_argument("--max-points", type=int, metavar="N",
+                   help="allow a study of up to N points (default: study.max_points, else "
+                        "100000)")
     s.set_defaults(func=_cmd_study)
 
     f = sub.add_parser("fit", help="calibrate phi, psi, alpha (and the energy closure) from "
@@ -149,19 +200,31 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line(message) -> str:
+    return " ".join(line.strip() for line in str(message).splitlines() if line.strip())
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # a reader that left is noticed here, not at exit
+        return code
     except (CaseError, InputError) as err:
-        print(f"granular-fv: error: {err}", file=sys.stderr)
+        print(f"granular-fv: error: {_one_line(err)}", file=sys.stderr)
         return EXIT_INPUT
     except DivergenceError as err:
-        print(f"granular-fv: {err}", file=sys.stderr)
+        print(f"granular-fv: {_one_line(err)}", file=sys.stderr)
         return EXIT_DIVERGED
+    except BrokenPipeError:  # granular-fv keys | head -1: the rest is not wanted
+        try:  # nothing more to write at exit either
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):  # stdout is no file (captured)
+            pass
+        return 0
 
 
 if __name__ == "__main__":

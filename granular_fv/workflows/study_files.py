@@ -9,8 +9,11 @@ validated exactly like a case file with ``--set``.  Nothing here runs a case
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import difflib
+import functools
 import hashlib
 import itertools
 import logging
@@ -21,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granular_fv.io.case import SECTIONS, Case, CaseError, load_case, read_toml
+from granular_fv.io.case import SECTIONS, Case, CaseError, load_case, read_toml, replace_keys, show
 
 # Messages keep the name of the public module granular_fv.workflows.study.
 log = logging.getLogger("granular_fv.workflows.study")
@@ -34,7 +37,22 @@ STEADY_STATUSES = ("steady", "steady_solve")
 FAILED_STATUSES = ("invalid", "diverged", "failed")
 DEFAULT_OUTPUTS = ("status", "steady", "Tstar", "S", "theta", "tau_over_p", "viscosity_star")
 _STUDY_KEYS = ("base", "title", "outputs", "zip", "workers", "invalid", "progress",
-               "retry_failed")
+               "retry_failed", "max_points")
+#: The most points a study may have unless it says more (study.max_points, --max-points).
+DEFAULT_MAX_POINTS = 100_000
+#: What the command line gives the studies it loads (granular-fv study --set, --max-points).
+_COMMAND_LINE = contextvars.ContextVar("study_command_line", default=(None, None))
+
+
+@contextlib.contextmanager
+def command_line(overrides: dict | None = None, max_points: int | None = None):
+    """Within it, :func:`load_study` applies ``overrides`` to every base case (after its
+    [set]) and takes ``max_points`` as the limit of points (in place of study.max_points)."""
+    token = _COMMAND_LINE.set((overrides, max_points))
+    try:
+        yield
+    finally:
+        _COMMAND_LINE.reset(token)
 
 
 # --- the study file ---------------------------------------------------------
@@ -60,9 +78,9 @@ class Point:
             stem = stem[:100] + "_" + digest
         return stem
 
-    @property
+    @functools.cached_property
     def fingerprint(self) -> str:
-        """Hash of the full validated case (what the point computes)."""
+        """Hash of the full validated case (what the point computes); computed once."""
         text = self.case.to_json() if self.case is not None else self.error
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -92,9 +110,7 @@ class Study:
 
 
 def _format_value(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    return str(v)
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
 def _clean_number(v):
@@ -115,7 +131,7 @@ def _did_you_mean(word: str, choices, shown: str) -> str:
 def _check_key_name(source: str, name: str, where: str) -> None:
     """``section.key`` must name a case key (any case kind)."""
     if not isinstance(name, str) or name.count(".") != 1:
-        raise CaseError(f"{source}: {where}{name!r}: expected a case key section.key")
+        raise CaseError(f"{source}: {where}{show(name)}: expected a case key section.key")
     section, k = name.split(".")
     if section not in SECTIONS:
         hint = _did_you_mean(section, SECTIONS, "[{}]")
@@ -128,11 +144,12 @@ def _check_key_name(source: str, name: str, where: str) -> None:
                         f"[{section}]: {', '.join(fields)}")
 
 
-def axis_values(source: str, name: str, spec) -> list:
+def axis_values(source: str, name: str, spec, max_points: int | None = None) -> list:
     """Values of one varied key: a list, or a range table {start, stop, num, spacing}.
 
     Ranges include both ends; ``spacing`` is "linear" (default) or "log".
-    Integer ends with integral values give integers (e.g. grid.ny).
+    Integer ends with integral values give integers (e.g. grid.ny).  A range of more than
+    ``max_points`` values is refused before it is made.
     """
     where = f"{source}: vary.{name}"
     if isinstance(spec, list):
@@ -151,29 +168,37 @@ def axis_values(source: str, name: str, spec) -> list:
     start, stop, num = spec["start"], spec["stop"], spec["num"]
     spacing = spec.get("spacing", "linear")
     for k, v in (("start", start), ("stop", stop)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise CaseError(f"{where}.{k} = {v!r}: must be a finite number")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or abs(v) > 1e300:
+            raise CaseError(f"{where}.{k} = {show(v)}: must be a finite number")
     if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-        raise CaseError(f"{where}.num = {num!r}: must be a whole number in [1, inf)")
+        raise CaseError(f"{where}.num = {show(num)}: must be a whole number in [1, inf)")
+    if max_points is not None and num > max_points:
+        raise CaseError(f"{where}.num = {show(num)}: more than the limit of {max_points} "
+                        f"points of a study; {_RAISE_LIMIT}")
     if spacing == "linear":
         values = np.linspace(start, stop, num)
     elif spacing == "log":
         if start <= 0 or stop <= 0:
             raise CaseError(f"{where}: spacing = \"log\" needs start and stop in (0, inf), "
-                            f"got {start!r}, {stop!r}")
+                            f"got {show(start)}, {show(stop)}")
         values = np.geomspace(start, stop, num)
     else:
-        raise CaseError(f"{where}.spacing = {spacing!r}: must be one of 'linear', 'log'")
+        raise CaseError(f"{where}.spacing = {show(spacing)}: must be one of 'linear', 'log'")
     if isinstance(start, int) and isinstance(stop, int) and np.allclose(values,
                                                                         np.round(values)):
         return [int(round(v)) for v in values]
     return [_clean_number(v) for v in values]
 
 
-def expand_points(source: str, axes, zip_groups) -> list[dict]:
+_RAISE_LIMIT = "give study.max_points = N in the study file or --max-points N to allow more"
+
+
+def expand_points(source: str, axes, zip_groups, max_points: int | None = None) -> list[dict]:
     """All points: product over axes, except zipped keys which advance together.
 
-    A zip group takes the place of its first key in the product order.
+    A zip group takes the place of its first key in the product order.  More than
+    ``max_points`` points are refused before they are made.
     """
     names = [k for k, _ in axes]
     values = dict(axes)
@@ -194,6 +219,11 @@ def expand_points(source: str, axes, zip_groups) -> list[dict]:
         seen.add(group)
         combos = zip(*(values[g] for g in group), strict=True)
         factors.append([dict(zip(group, combo, strict=True)) for combo in combos])
+    size = math.prod(len(f) for f in factors)  # before the points are made
+    if max_points is not None and size > max_points:
+        raise CaseError(f"{source}: the study has {size} points "
+                        f"({' x '.join(str(len(f)) for f in factors)}), more than the limit "
+                        f"of {max_points}; {_RAISE_LIMIT}")
     points = []
     for combo in itertools.product(*factors):
         merged = {}
@@ -203,8 +233,10 @@ def expand_points(source: str, axes, zip_groups) -> list[dict]:
     return points
 
 
-def parse_study(raw: dict, source: str) -> dict:
-    """Check the structure of study data (no case loaded): axes, zips, options."""
+def parse_study(raw: dict, source: str, max_points: int | None = None) -> dict:
+    """Check the structure of study data (no case loaded): axes, zips, options.  A study of
+    more points than ``max_points`` (default: study.max_points, else
+    :data:`DEFAULT_MAX_POINTS`) is refused before its points are made."""
     if not isinstance(raw, dict):
         raise CaseError(f"{source}: a study must be a table")
     unknown = set(raw) - {"study", "set", "vary"}
@@ -212,6 +244,8 @@ def parse_study(raw: dict, source: str) -> dict:
         raise CaseError(f"{source}: unknown section [{sorted(unknown)[0]}]; a study has "
                         f"[study], [set] and [vary]")
     head = raw.get("study", {})
+    if not isinstance(head, dict):
+        raise CaseError(f"{source}: [study] must be a table, got {show(head)}")
     bad = set(head) - set(_STUDY_KEYS)
     if bad:
         name = sorted(bad)[0]
@@ -221,10 +255,16 @@ def parse_study(raw: dict, source: str) -> dict:
     if "base" not in head or not isinstance(head["base"], str):
         raise CaseError(f"{source}: key study.base is required: the base case file, relative "
                         f"to the study file")
-    overrides = raw.get("set", {})
+    limit = head.get("max_points", DEFAULT_MAX_POINTS) if max_points is None else max_points
+    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+        raise CaseError(f"{source}: key study.max_points = {show(limit)}: must be a whole "
+                        f"number in [1, inf)")
+    overrides, vary = raw.get("set", {}), raw.get("vary", {})
+    for section, table in (("set", overrides), ("vary", vary)):
+        if not isinstance(table, dict):
+            raise CaseError(f"{source}: [{section}] must be a table, got {show(table)}")
     for name in overrides:
         _check_key_name(source, name, "key set.")
-    vary = raw.get("vary", {})
     if not vary:
         raise CaseError(f"{source}: [vary] is empty; name at least one case key to vary")
     axes = []
@@ -232,51 +272,59 @@ def parse_study(raw: dict, source: str) -> dict:
         _check_key_name(source, name, "key vary.")
         if name in overrides:
             raise CaseError(f"{source}: key {name} is both in [set] and in [vary]")
-        axes.append((name, axis_values(source, name, spec)))
+        axes.append((name, axis_values(source, name, spec, limit)))
     zip_groups = head.get("zip", [])
-    if zip_groups and isinstance(zip_groups[0], str):
+    if not isinstance(zip_groups, list) or zip_groups and isinstance(zip_groups[0], str):
         zip_groups = [zip_groups]
     groups, used = [], set()
     for group in zip_groups:
         if not isinstance(group, list) or len(group) < 2:
-            raise CaseError(f"{source}: study.zip = {zip_groups!r}: expected lists of two or "
-                            f"more varied keys")
+            raise CaseError(f"{source}: study.zip = {show(zip_groups)}: expected lists of two "
+                            f"or more varied keys")
         for k in group:
-            if k not in vary:
-                raise CaseError(f"{source}: study.zip names {k!r}, which is not in [vary]")
+            if not isinstance(k, str) or k not in vary:
+                raise CaseError(f"{source}: study.zip names {show(k)}, which is not in "
+                                f"[vary]")
             if k in used:
-                raise CaseError(f"{source}: study.zip names {k!r} twice")
+                raise CaseError(f"{source}: study.zip names {show(k)} twice")
             used.add(k)
         groups.append(tuple(group))
     outputs = head.get("outputs", list(DEFAULT_OUTPUTS))
     if not isinstance(outputs, list) or not all(isinstance(o, str) for o in outputs):
-        raise CaseError(f"{source}: key study.outputs = {outputs!r}: expected a list of names")
+        raise CaseError(f"{source}: key study.outputs = {show(outputs)}: expected a list of "
+                        f"names")
     invalid = head.get("invalid", "error")
     if invalid not in ("error", "record"):
-        raise CaseError(f"{source}: key study.invalid = {invalid!r}: must be one of 'error', "
-                        f"'record'")
+        raise CaseError(f"{source}: key study.invalid = {show(invalid)}: must be one of "
+                        f"'error', 'record'")
     workers = head.get("workers")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
-        raise CaseError(f"{source}: key study.workers = {workers!r}: must be a whole number "
-                        f"in [1, inf)")
+        raise CaseError(f"{source}: key study.workers = {show(workers)}: must be a whole "
+                        f"number in [1, inf)")
     progress = head.get("progress", 2.0)
-    if isinstance(progress, bool) or not isinstance(progress, (int, float)) or progress < 0:
-        raise CaseError(f"{source}: key study.progress = {progress!r}: must be in [0, inf)")
+    if isinstance(progress, bool) or not isinstance(progress, (int, float)) or \
+            not 0 <= progress < 1e300:
+        raise CaseError(f"{source}: key study.progress = {show(progress)}: must be in [0, inf)")
     return dict(base=head["base"], title=str(head.get("title", "")), overrides=overrides,
                 axes=tuple(axes), zip_groups=tuple(groups), outputs=tuple(outputs),
                 invalid=invalid, workers=workers, progress=float(progress),
                 retry_failed=bool(head.get("retry_failed", False)),
-                points=expand_points(source, axes, groups))
+                points=expand_points(source, axes, groups, limit))
 
 
-def load_study(study, base_dir=None) -> Study:
+def load_study(study, base_dir=None, overrides: dict | None = None,
+               max_points: int | None = None) -> Study:
     """A validated :class:`Study` from a file path, raw TOML data or a Study.
 
-    Every point's case is built with ``Case.replace`` and validated here,
-    before anything runs.  An invalid point raises :class:`CaseError` naming
-    the study file, the point, the key, its value and the allowed range,
-    unless the study says ``invalid = "record"``.
+    Every point's case is validated here, before anything runs: the base case once (with
+    [set], then ``overrides``), then each point's varied keys and the cross-checks
+    (:func:`granular_fv.io.case.replace_keys`: the case ``Case.replace`` gives).  An
+    invalid point raises :class:`CaseError` naming the study file, the point, the key, its
+    value and the allowed range, unless the study says ``invalid = "record"``.  A study of
+    more than ``max_points`` points (default: study.max_points, else
+    :data:`DEFAULT_MAX_POINTS`) is refused.  Defaults of ``overrides`` and ``max_points``:
+    :func:`command_line`.
     """
     if isinstance(study, Study):
         return study
@@ -288,25 +336,19 @@ def load_study(study, base_dir=None) -> Study:
         raw = read_toml(path, "study")
         source = str(path)
         base_dir = Path(base_dir) if base_dir is not None else path.parent
-    spec = parse_study(raw, source)
-    base_path = base_dir / spec["base"]
+    given = _COMMAND_LINE.get()
+    overrides = (given[0] or {}) if overrides is None else overrides
+    spec = parse_study(raw, source, given[1] if max_points is None else max_points)
+    varied = [k for k in overrides if k in dict(spec["axes"])]
+    if varied:
+        raise CaseError(f"{source}: key {varied[0]} is varied by the study ([vary]); --set "
+                        f"cannot set it")
     try:
-        base = load_case(base_path, spec["overrides"])
+        base = load_case(base_dir / spec["base"], {**spec["overrides"], **overrides})
     except CaseError as err:
-        raise CaseError(f"{source}: base case {spec['base']} with [set]: {err}") from None
-    points = []
-    for index, values in enumerate(spec["points"]):
-        try:
-            case = base.replace(values)
-        except CaseError as err:
-            shown = ", ".join(f"{k} = {v!r}" for k, v in values.items())
-            message = f"{source}: point {index} ({shown}): {err}"
-            if spec["invalid"] == "error":
-                raise CaseError(message) from None
-            points.append(Point(index, values, None, message))
-            continue
-        case = dataclasses.replace(case, source=f"{source} point {index}")
-        points.append(Point(index, values, case))
+        raise CaseError(f"{source}: base case {spec['base']} with [set]"
+                        f"{' and --set' if overrides else ''}: {err}") from None
+    points = _points(source, base, spec)
     known = _known_outputs()
     for name in spec["outputs"]:
         if name not in known:
@@ -317,6 +359,37 @@ def load_study(study, base_dir=None) -> Study:
                  outputs=spec["outputs"], points=tuple(points), title=spec["title"],
                  workers=spec["workers"], invalid=spec["invalid"], progress=spec["progress"],
                  retry_failed=spec["retry_failed"])
+
+
+def _points(source: str, base: Case, spec: dict) -> list[Point]:
+    """Every point validated; the validation's warnings of all points summarised (a line
+    per kind of warning, with how many points it concerns and its first message)."""
+    points, seen, logger = [], {}, logging.getLogger("granular_fv.io.validation")
+
+    def keep(record):  # a logger filter: kept for the summary, not logged
+        seen.setdefault(record.msg, [record, 0])[1] += 1
+        return False
+
+    logger.addFilter(keep)
+    try:
+        for index, values in enumerate(spec["points"]):
+            try:
+                case = replace_keys(base, values)
+            except CaseError as err:
+                shown = ", ".join(f"{k} = {show(v)}" for k, v in values.items())
+                message = f"{source}: point {index} ({shown}): {err}"
+                if spec["invalid"] == "error":
+                    raise CaseError(message) from None
+                points.append(Point(index, values, None, message))
+                continue
+            points.append(Point(index, values,
+                                dataclasses.replace(case, source=f"{source} point {index}")))
+    finally:
+        logger.removeFilter(keep)
+    for record, count in seen.values():
+        log.log(record.levelno, "%s: %d of %d points: %s", source, count, len(points),
+                record.getMessage())
+    return points
 
 
 def _known_outputs() -> list[str]:
