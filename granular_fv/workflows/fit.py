@@ -58,9 +58,11 @@ The pieces, each importing only those before it:
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 from granular_fv.errors import InputError
+from granular_fv.io.values import show
 from granular_fv.physics.orientation import (
     alignment_parameter_form,
     relaxation_parameter_form,
@@ -111,18 +113,71 @@ def _parse_fixed(items) -> dict:
     for item in items or []:
         for part in item.split(","):
             if "=" not in part:
-                raise InputError(f"--fix {part!r}: expected NAME=VALUE")
+                raise InputError(f"--fix {show(part)}: expected NAME=VALUE")
             k, v = part.split("=", 1)
             try:
                 fixed[k.strip()] = float(v)
             except ValueError:
-                raise InputError(f"--fix {part!r}: {v!r} is not a number") from None
+                raise InputError(f"--fix {show(part)}: {show(v)} is not a number") from None
+            if not abs(fixed[k.strip()]) <= 1e6:
+                raise InputError(f"--fix {show(part)}: must be a finite number in [-1e6, 1e6]")
     return fixed
+
+
+#: The options' ranges (low, high, bracket, bracket): e_n and nu_c as the case keys
+#: material.restitution and material.nu_c, error scales as the data's error columns.
+OPTION_RANGES = {"restitution": (0.0, 1.0, "(", "]"), "nu_c": (0.4, 1.0, "(", ")"),
+                 "sigma_s": (1e-9, 1.0, "[", "]"), "sigma_theta": (1e-9, 90.0, "[", "]"),
+                 "sigma_stress": (1e-9, 10.0, "[", "]"), "sigma_tstar": (1e-9, 10.0, "[", "]")}
+
+
+def _check_options(args) -> None:
+    """The numbers of the options in their ranges, --per, and an -o that is new, empty or an
+    earlier fit's directory; InputError otherwise, before anything is fitted."""
+    for name, (low, high, left, right) in OPTION_RANGES.items():
+        value = getattr(args, name, None)
+        if value is None:
+            continue
+        above = low < value if left == "(" else low <= value  # False for NaN
+        below = value < high if right == ")" else value <= high
+        if not (above and below):
+            raise InputError(f"--{name.replace('_', '-')} {show(value)}: must be in "
+                             f"{left}{low:g}, {high:g}{right}")
+    per = getattr(args, "per", "r_g")
+    if not [c for c in per.split(",") if c.strip()]:
+        raise InputError(f"--per {show(per)}: expected column names, comma separated (e.g. "
+                         f"r_g or r_g,nu)")
+    out = _output(args)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"-o {out}: is a file; the fit writes a directory")
+    there = next(p for p in (out.absolute(), *out.absolute().parents) if p.exists())
+    if not there.is_dir() or not os.access(there, os.W_OK | os.X_OK):
+        raise InputError(f"-o {out}: cannot create or write the directory ({there} is "
+                         f"{'not writable' if there.is_dir() else 'a file'})")
+    if out.is_dir() and any(out.iterdir()) and not _is_fit_output(out):
+        raise InputError(f"-o {out}: an existing directory that is not the output of "
+                         f"granular-fv fit (no parameters.json of a fit); give a new or empty "
+                         f"directory")
+
+
+def _output(args) -> Path:
+    return Path(args.output) if getattr(args, "output", None) else \
+        Path(Path(args.data).stem + "_fit")
+
+
+def _is_fit_output(directory: Path) -> bool:
+    """Whether ``directory`` holds the parameters.json written by an earlier fit."""
+    try:
+        written = json.loads((directory / "parameters.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(written, dict) and {"form", "parameters"} <= set(written)
 
 
 def main(args) -> int:
     """``granular-fv fit DATA.csv [--form constant|letter] [--per COLS] [--fix K=V]
     [--dissipation shape] ...``."""
+    _check_options(args)
     nu_c = getattr(args, "nu_c", 0.67)
     data = read_measurements(args.data, nu_c=nu_c)
     per = tuple(c.strip() for c in getattr(args, "per", "r_g").split(",") if c.strip())
@@ -140,8 +195,7 @@ def main(args) -> int:
     loo = getattr(args, "loo", None)
     if loo or (loo is None and len(data) <= LOO_AUTO_ROWS):
         result.leave_one_out = leave_one_out(data, **options)
-    out = Path(args.output) if getattr(args, "output", None) else \
-        Path(Path(args.data).stem + "_fit")
+    out = _output(args)
     out.mkdir(parents=True, exist_ok=True)
     (out / "parameters.json").write_text(json.dumps(result.to_dict(), indent=1))
     (out / "parameters.toml").write_text(parameters_toml(result, str(args.data)))

@@ -8,11 +8,14 @@ from __future__ import annotations
 
 import csv
 import math
+import os
+import stat
 from pathlib import Path
 
 import pandas as pd
 
 from granular_fv.errors import InputError
+from granular_fv.io.values import show
 
 REQUIRED_COLUMNS = ("nu", "r_g", "Tstar", "S", "theta")
 STRESS_COLUMNS = ("viscosity_star", "tau_star")
@@ -25,6 +28,14 @@ COLUMN_ALIASES = {"theta_deg": "theta", "theta_deg_err": "theta_err",
                   "taustar": "tau_star", "taustar_err": "tau_star_err"}
 
 
+#: The physical range [low, high] of the other columns: T* as the case keys
+#: temperature.tstar; dimensionless stresses; standard deviations (S_err absolute, theta_err in
+#: degrees, stress_err relative, the others absolute).
+COLUMN_RANGES = {"Tstar": (1e-6, 1e8), "viscosity_star": (1e-9, 1e6), "tau_star": (1e-9, 1e6),
+                 "S_err": (1e-9, 1.0), "theta_err": (1e-9, 90.0), "stress_err": (1e-9, 10.0)}
+DEFAULT_RANGE = (1e-9, 1e8)  # Tstar_err, viscosity_star_err, tau_star_err
+
+
 def _check_row(name: str, value: float, nu_c: float) -> str | None:
     """Why a value is invalid for column ``name``, or None."""
     if not math.isfinite(value):
@@ -32,13 +43,40 @@ def _check_row(name: str, value: float, nu_c: float) -> str | None:
     checks = {
         "nu": (0.0 < value < nu_c, f"must be in (0, nu_c = {nu_c:g})"),
         "r_g": (abs(value) < 1.0, "must be in (-1, 1)"),
-        "Tstar": (value > 0.0, "must be in (0, inf)"),
         "S": (0.0 <= value <= 1.0, "must be in [0, 1]"),
         "theta": (-90.0 < value <= 90.0, "must be in (-90, 90] degrees"),
         "e_n": (0.0 < value <= 1.0, "must be in (0, 1]"),
     }
-    ok, why = checks.get(name, (value > 0.0, "must be in (0, inf)"))
+    low, high = COLUMN_RANGES.get(name, DEFAULT_RANGE)
+    ok, why = checks.get(name, (low <= value <= high, f"must be in [{low:g}, {high:g}]"))
     return None if ok else why
+
+
+def _read(path: Path) -> tuple[list[str], list[dict]]:
+    """The header and rows of a CSV file; InputError for a file that is missing, unreadable,
+    no regular file, not UTF-8 or not CSV, or has a column twice."""
+    try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            raise InputError(f"{path}: {'a directory' if path.is_dir() else 'not a regular file'}"
+                             f", not a data file")
+        with path.open(newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            header = [h.strip() for h in (reader.fieldnames or [])]
+            twice = next((h for i, h in enumerate(header) if h in header[:i]), None)
+            if twice is not None:
+                raise InputError(f"{path}: column {show(twice)} appears more than once in the "
+                                 f"header; give each column once")
+            rows = [{(k or "").strip(): v for k, v in r.items()} for r in reader]
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such data file") from None
+    except UnicodeDecodeError as err:
+        raise InputError(f"{path}: not UTF-8 text (byte 0x{err.object[err.start]:02x} at "
+                         f"position {err.start})") from None
+    except csv.Error as err:
+        raise InputError(f"{path}: not a CSV table: {err}") from None
+    except OSError as err:
+        raise InputError(f"{path}: cannot read the data file: {err.strerror or err}") from None
+    return header, rows
 
 
 def read_measurements(path, nu_c: float = 0.67) -> pd.DataFrame:
@@ -53,13 +91,7 @@ def read_measurements(path, nu_c: float = 0.67) -> pd.DataFrame:
     Rows are numbered from 1 (the first data row, line 2 of the file).
     """
     path = Path(path)
-    try:
-        with path.open(newline="") as f:
-            reader = csv.DictReader(f)
-            header = [h.strip() for h in (reader.fieldnames or [])]
-            rows = [{(k or "").strip(): v for k, v in r.items()} for r in reader]
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such data file") from None
+    header, rows = _read(path)
     aliases = {a: c for a, c in COLUMN_ALIASES.items() if a in header and c not in header}
     header += list(aliases.values())
     for row in rows:
@@ -76,7 +108,7 @@ def read_measurements(path, nu_c: float = 0.67) -> pd.DataFrame:
         for column in checked:
             text = row.get(column)
             text = "" if text is None else text.strip()
-            where = f"{path}: row {number} (line {number + 1}), column {column}"
+            where = f"row {number} (line {number + 1}), column {column}"
             if text == "":
                 problems.append(f"{where}: missing value")
                 data[column].append(math.nan)
@@ -84,15 +116,15 @@ def read_measurements(path, nu_c: float = 0.67) -> pd.DataFrame:
             try:
                 value = float(text)
             except ValueError:
-                problems.append(f"{where} = {text!r}: not a number")
+                problems.append(f"{where} = {show(text)}: not a number")
                 data[column].append(math.nan)
                 continue
             why = _check_row(column, value, nu_c)
             if why:
-                problems.append(f"{where} = {text}: {why}")
+                problems.append(f"{where} = {show(text).strip(chr(39))}: {why}")
             data[column].append(value)
     if problems:
-        more = f"\n  ... and {len(problems) - 20} more" if len(problems) > 20 else ""
-        raise InputError(f"{len(problems)} invalid value(s) in {path}:\n  "
-                         + "\n  ".join(problems[:20]) + more)
+        more = f"; ... and {len(problems) - 5} more" if len(problems) > 5 else ""
+        raise InputError(f"{len(problems)} invalid value(s) in {path}: "
+                         + "; ".join(problems[:5]) + more)
     return pd.DataFrame(data)
