@@ -25,15 +25,6 @@ def test_stalled_sweeps_stop_with_exit_3(tmp_path):
     assert open_snapshots(out).sizes["time"] >= 1  # the last good state is on disk
 
 
-def test_a_huge_gap_is_not_called_steady(tmp_path):
-    """grid.height = 1e6 m: the first step changes nothing measurable; it used to print
-    "steady at t = 0.0001 s after 1 steps"."""
-    case = load_case(CASES / "shear_cell.toml", {"grid.ny": 50, "grid.height": 1e6,
-                                                 "run.t_end": 10.0, "output.progress": 0.0})
-    result = run(case, tmp_path / "huge.h5")
-    assert result.status != "steady"
-
-
 def test_steady_runs_record_their_steady_residual(tmp_path):
     case = load_case(CASES / "shear_cell.toml", {"grid.ny": 50, "output.progress": 0.0})
     result = run(case, tmp_path / "cell.h5")

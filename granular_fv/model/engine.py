@@ -252,6 +252,7 @@ class Engine:
         if self.prescribed_temperature is not None:  # the energy row becomes T = T_p
             energy.prescribe_temperature(system, self.prescribed_temperature)
         self._set_coefficients(system)
+        self.system = system  # the last assembled coefficient arrays
         return it
 
     def steady_rate(self, q: np.ndarray, t: float, scales: np.ndarray,
@@ -266,10 +267,17 @@ class Engine:
         solves the steady equations, whatever the step that led to it.
         """
         self.assemble(q, t, None)
-        matrix, rhs = self.equation.linear_system(np.asarray(q, float), None)
+        term = self.equation
+        if not isinstance(term, BlockFiniteVolumeTerm):  # the generic terms: the same matrix
+            mask, value = self._dirichlet_data()
+            term = BlockFiniteVolumeTerm(self.mesh, NF, mask, value)
+            s = self.system
+            term.set_coefficients(s.transient, s.diffusion, s.convection[None],
+                                  s.source_matrix, s.source)
+        matrix, rhs = term.linear_system(np.asarray(q, float), None)
         n = self.geometry.n
         residual = (matrix @ np.ravel(q) - rhs).reshape(NF, n)
-        inertia = self.equation.transient * np.asarray(self.mesh.cellVolumes)
+        inertia = term.transient * np.asarray(self.mesh.cellVolumes)
         rows = np.all(inertia > 0.0, axis=1)
         rate = np.abs(residual[rows] / inertia[rows]) * time_scale / scales[rows, None]
         return float(np.max(rate))
