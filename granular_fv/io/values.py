@@ -260,6 +260,12 @@ def _check_magnitudes(c) -> None:
             raise CaseError(f"{src}: keys flow.wall_speed = {show(u)}, grid.height = {show(h)}"
                             f": the nominal shear rate U/H = {u / h:g} 1/s must be in "
                             f"[{SHEAR_RATES[0]:g}, {SHEAR_RATES[1]:g}] 1/s")
+    eps, nu, nu_c = c.flow.initial_perturbation, c.flow.nu, c.material.nu_c
+    if "initial_perturbation" in schema.applicable_keys(kind, "flow") and nu * (1 + eps) >= nu_c:
+        raise CaseError(f"{src}: key flow.initial_perturbation = {show(eps)}: the largest "
+                        f"initial volume fraction flow.nu (1 + initial_perturbation) = "
+                        f"{nu * (1 + eps):g} must be below material.nu_c = {nu_c:g}, so "
+                        f"initial_perturbation must be in [0, {min(nu_c / nu - 1, 0.5):.4g})")
     if "diffusivity" in schema.applicable_keys(kind, "orientation") \
             and c.orientation.diffusivity > MAX_DIFFUSIVITY:
         raise CaseError(f"{src}: key orientation.diffusivity = {show(c.orientation.diffusivity)}"

@@ -1,0 +1,301 @@
+"""Fuzzing the command line with mutated case files and --set values (hypothesis).
+
+Every input ends in exit code 0, 2 or 3 with at most one line on stderr (no traceback), the
+message naming the file (or the --set option). Inputs are the bundled cases mutated: keys set
+to wrong types, huge, tiny, negative, NaN or infinite numbers, long strings and nested lists
+(as well as values in their ranges, so that real runs happen), unknown keys and sections,
+removed keys, sections that are no tables, and the file itself damaged (non-UTF-8 bytes,
+truncated, nesting too deep). Runs are kept short (run.max_steps = 2, a small grid, a wall-time
+limit); a run that takes longer than TIMEOUT fails the test.
+
+The counts of the last run (tried, exit 0/2/3) are written to COUNTS_FILE for
+docs/numerics.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import re
+import signal
+import tempfile
+import tomllib
+from collections import Counter
+from pathlib import Path
+
+import pytest
+from helpers import CASES, cli_inprocess
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from granular_fv.io import schema  # noqa: E402
+from granular_fv.io.values import _allowed_types  # noqa: E402
+
+BASES = ("homogeneous_shear.toml", "shear_cell.toml", "shear_cell_adiabatic.toml")
+#: Seconds one example may take (a run is limited to about 3 s of wall time).
+TIMEOUT = 60
+COUNTS_FILE = Path(tempfile.gettempdir()) / "granular_fv_fuzz_counts.json"
+#: The longest message an error may print.
+MAX_MESSAGE = 1200
+SHORT = {"run": {"max_steps": 2, "max_wall_time": 3.0}, "grid": {"ny": 8}}
+
+
+def _base(name: str) -> dict:
+    raw = tomllib.loads((CASES / name).read_text())
+    for section, keys in SHORT.items():
+        if section in raw or section == "run":
+            raw.setdefault(section, {}).update(keys)
+    return raw
+
+
+# --- values ------------------------------------------------------------------------
+
+NASTY = [0, -1, 1, 2, 5e-324, 1e-300, 1e-12, 1e300, 1e308, -1e300, math.nan, math.inf, -math.inf,
+         10**59, 10**400, -10**30, 0.999999999999, -0.999999999999, True, False, "", "fit",
+         "isotropic", "sphere", "x" * 100_000, "\n\t\x00", [], [[]], [1, 2], [[1, 2], [3]],
+         [[[[1]]]], {"a": 1}, [math.nan] * 5, [10**400], ["a", "b"], [True] * 3, list(range(20000))]
+
+
+def _in_range(f: dataclasses.Field) -> st.SearchStrategy:
+    """Values a key allows (most of them)."""
+    meta, allowed = f.metadata, _allowed_types(f.type)
+    if meta["choices"]:
+        return st.sampled_from(meta["choices"])
+    if bool in allowed:
+        return st.booleans()
+    lo = meta["low"] if meta["low"] is not None else -1e3
+    hi = meta["high"] if meta["high"] is not None else max(lo, 0) + 1e3
+    if int in allowed:
+        return st.integers(int(lo), int(min(hi, 50)))
+    if float in allowed:
+        if lo > 0 and hi / lo > 1e3:  # log-uniform over a wide positive range
+            return st.floats(math.log10(lo), math.log10(hi)).map(lambda x: 10.0 ** x)
+        return st.floats(lo, hi, allow_nan=False)
+    default = schema.default_of(f)
+    return st.just(default if default is not schema.REQUIRED else "")
+
+
+def _value(f: dataclasses.Field) -> st.SearchStrategy:
+    return st.one_of(_in_range(f), _in_range(f), st.sampled_from(NASTY),
+                     st.text(max_size=30), st.integers(-10**6, 10**6),
+                     st.floats(allow_nan=True, allow_infinity=True))
+
+
+def _nested(depth: int, kind: str):
+    return ("[" * depth + "]" * depth) if kind == "array" else ("{a=" * depth + "1" + "}" * depth)
+
+
+# --- TOML ---------------------------------------------------------------------------
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) \
+            else repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    return json.dumps(str(v))
+
+
+def _toml_key(k: str) -> str:
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
+
+
+def to_toml(raw: dict) -> str:
+    lines = [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in raw.items()
+             if not isinstance(v, dict)]
+    for name, table in raw.items():
+        if not isinstance(table, dict):
+            continue
+        subs = {k: v for k, v in table.items() if isinstance(v, dict) and name == "boundaries"}
+        lines.append(f"[{_toml_key(name)}]")
+        lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in table.items() if k not in subs]
+        for side, keys in subs.items():
+            lines.append(f"[{_toml_key(name)}.{_toml_key(side)}]")
+            lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in keys.items()]
+    return "\n".join(lines) + "\n"
+
+
+# --- mutations ----------------------------------------------------------------------
+
+KEYS = [(s, f) for s, cls in schema.SECTIONS.items() for f in dataclasses.fields(cls)]
+BOUNDARY_FIELDS = list(dataclasses.fields(schema.BoundarySection))
+
+
+@st.composite
+def mutation(draw, raw: dict):
+    op = draw(st.sampled_from(["valid", "set", "valid", "set", "unknown_key", "unknown_section",
+                               "delete", "not_table", "wall"]))
+    kind = raw.get("case", {}).get("kind") if isinstance(raw.get("case"), dict) else None
+    if op == "valid" and isinstance(kind, str) and kind in schema.KIND_KEYS:  # in range
+        section, f = draw(st.sampled_from([(s, f) for s, f in KEYS if s not in ("case", "walls")
+                                           and f.name in schema.applicable_keys(kind, s)]))
+        if isinstance(raw.get(section, {}), dict):
+            raw.setdefault(section, {})[f.name] = draw(_in_range(f))
+    elif op == "set":
+        section, f = draw(st.sampled_from(KEYS))
+        if isinstance(raw.get(section, {}), dict):
+            raw.setdefault(section, {})[f.name] = draw(_value(f))
+    elif op == "wall" and isinstance(raw.get("boundaries"), dict):
+        side = draw(st.sampled_from(["bottom", "top", "side"]))
+        f = draw(st.sampled_from(BOUNDARY_FIELDS))
+        table = raw["boundaries"].setdefault(side, {})
+        if isinstance(table, dict):
+            table[f.name] = draw(_value(f))
+    elif op == "unknown_key":
+        section = draw(st.sampled_from(sorted(raw)))
+        if isinstance(raw[section], dict):
+            raw[section][draw(st.text(min_size=1, max_size=20))] = draw(st.sampled_from(NASTY))
+    elif op == "unknown_section":
+        raw[draw(st.sampled_from(["flwo", "x" * 200, "walls", "case.x", "\u00e9t\u00e9"]))] = {
+            "a": 1}
+    elif op == "delete" and raw:
+        section = draw(st.sampled_from(sorted(raw)))
+        table = raw[section]
+        if isinstance(table, dict) and table and draw(st.booleans()):
+            del table[draw(st.sampled_from(sorted(table)))]
+        else:
+            del raw[section]
+    elif op == "not_table" and raw:
+        raw[draw(st.sampled_from(sorted(raw)))] = draw(st.sampled_from(NASTY))
+    return op
+
+
+@st.composite
+def damaged(draw, text: str) -> bytes:
+    """The case file's bytes, sometimes damaged."""
+    data = text.encode()
+    how = draw(st.sampled_from(["none"] * 8 + ["bytes", "truncate", "deep_array", "deep_table",
+                                               "long_string", "huge_int", "colon"]))
+    at = draw(st.integers(0, len(data)))
+    if how == "bytes":
+        data = data[:at] + draw(st.sampled_from([b"\xff", b"\xc3\x28", b"\x80\x81", b"\x00"])) \
+            + data[at:]
+    elif how == "truncate":
+        data = data[:at]
+    elif how in ("deep_array", "deep_table"):
+        depth = draw(st.sampled_from([50, 500, 5_000, 100_000]))
+        data += f"\n[x]\ny = {_nested(depth, how[5:])}\n".encode()
+    elif how == "long_string":
+        data += b'\n[case]\ntitle = "' + b"t" * 200_000 + b'"\n'
+    elif how == "huge_int":
+        data = data.replace(b"nu = 0.5", b"nu = " + b"9" * 100_000, 1)
+    elif how == "colon":
+        data = data.replace(b" = ", b": ", 1)
+    return data
+
+
+SET_NAMES = ([f"{s}.{f.name}" for s, f in KEYS] + [f"boundaries.top.{f.name}" for f in
+                                                   BOUNDARY_FIELDS]
+             + ["grid.ny.x", "flow", "x.y", "boundaries.side.type", "", "." * 5, "a" * 500])
+SET_VALUES = ["1", "-1", "0", "5e-324", "1e308", "nan", "inf", "-inf", "1" + "0" * 59,
+              "9" * 30, "9" * 5000, "true", '"steady"', "steady", "prescribed", "[1, 2]",
+              "[[1, 2], [3, 4]]", "{a = 1}", "[" * 5000, "[" * 500 + "]" * 500, "", "abc",
+              "x" * 100_000, "1\nflow.nu = 2", "0.99", "-0.99", "1e-7", "1e5", "0.001", "2"]
+
+
+@st.composite
+def set_options(draw) -> list[str]:
+    out = []
+    for _ in range(draw(st.integers(0, 2))):
+        if draw(st.integers(0, 9)) == 0:
+            out.append("--set=" + draw(st.sampled_from(["no_equals", "=1", "a.b"])))
+            continue
+        name = draw(st.sampled_from(SET_NAMES))
+        value = draw(st.one_of(st.sampled_from(SET_VALUES), st.text(max_size=20)))
+        out.append(f"--set={name}={value}")
+    return out
+
+
+@st.composite
+def inputs(draw):
+    base = draw(st.sampled_from(BASES))
+    raw = _base(base)
+    ops = [draw(mutation(raw)) for _ in range(draw(st.integers(0, 3)))]
+    return base, ops, draw(damaged(to_toml(raw))), draw(set_options())
+
+
+# --- the check ----------------------------------------------------------------------
+
+
+class Timeout(BaseException):  # not an Exception: nothing in the code under test catches it
+    pass
+
+
+def _alarm(*_):
+    raise Timeout
+
+
+def check_input(tmp: Path, data: bytes, sets: list[str], counts: Counter) -> None:
+    case = tmp / "case.toml"
+    case.write_bytes(data)
+    previous = signal.signal(signal.SIGALRM, _alarm)
+    signal.alarm(TIMEOUT)
+    try:
+        res = cli_inprocess("run", case, "-o", tmp / "out.h5", "--overwrite", "-q", *sets)
+    except Timeout:
+        pytest.fail(f"no answer within {TIMEOUT} s for {sets} and {data[:2000]!r}")
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    counts["tried"] += 1
+    counts[f"exit {res.returncode}"] += 1
+    lines = res.stderr.splitlines()
+    where = f"exit {res.returncode}, stderr {res.stderr[:3000]!r}, --set {sets}"
+    assert res.returncode in (0, 2, 3), where
+    assert "Traceback" not in res.stderr, where
+    if res.returncode == 0:
+        assert res.stdout.startswith(str(tmp / "out.h5")), where
+        return
+    assert len(lines) == 1 and lines[0].startswith("granular-fv: "), where
+    assert len(lines[0]) <= MAX_MESSAGE, where
+    if res.returncode == 2:  # the file or the option named
+        assert str(case) in lines[0] or "--set" in lines[0], where
+    else:  # where the solution left the admissible set
+        assert "diverged at t = " in lines[0], where
+
+
+def _fuzz(examples: int, tmp_path_factory):
+    counts: Counter = Counter()
+    ops: Counter = Counter()
+
+    seed = os.environ.get("FUZZ_SEED")  # other inputs than the recorded ones, to explore
+
+    @settings(max_examples=examples, deadline=None, derandomize=seed is None, database=None,
+              suppress_health_check=list(HealthCheck))
+    @hypothesis.seed(int(seed or 0))
+    @given(inputs())
+    def run(example):
+        base, done, data, sets = example
+        ops.update(done)
+        check_input(tmp_path_factory.mktemp("fuzz"), data, sets, counts)
+
+    run()
+    record = {"examples": examples, **dict(sorted(counts.items())),
+              "mutations": dict(sorted(ops.items()))}
+    COUNTS_FILE.write_text(json.dumps(record, indent=1) + "\n")
+    print(f"fuzz counts ({COUNTS_FILE}): {record}")
+    # the inputs must reach real runs and the checks too
+    assert counts["exit 0"] >= examples // 10 and counts["exit 2"] >= examples // 4, record
+    return record
+
+
+def test_fuzz_case_files_and_set_values(tmp_path_factory):
+    _fuzz(int(os.environ.get("FUZZ_EXAMPLES", 200)), tmp_path_factory)
+
+
+@pytest.mark.slow
+def test_fuzz_case_files_and_set_values_long(tmp_path_factory):
+    _fuzz(1000, tmp_path_factory)
