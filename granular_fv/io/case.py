@@ -29,7 +29,14 @@ from granular_fv.io.validation import (  # noqa: F401
     replace_case,
     validate,
 )
-from granular_fv.io.values import CaseError, _check_value, _fields, _fmt_range, show  # noqa: F401
+from granular_fv.io.values import (  # noqa: F401
+    CaseError,
+    _check_value,
+    _fields,
+    _fmt_range,
+    show,
+    show_name,
+)
 
 #: The largest TOML file read (case, study or parameter file) [bytes].
 MAX_FILE_BYTES = 10 * 2**20
@@ -46,8 +53,8 @@ def parse_override(text: str) -> tuple[str, Any]:
     except tomllib.TOMLDecodeError:
         parsed = {}
     except (RecursionError, ValueError) as err:
-        raise CaseError(f"--set {show(name.strip())}={show(value.strip())}: not a value: "
-                        f"{_toml_problem(err)}") from None
+        raise CaseError(f"--set {show_name(name.strip())}={show_name(value.strip())}: not a "
+                        f"value: {_toml_problem(err)}") from None
     # one TOML value, else the text itself (also a text that is more than one TOML line)
     return name.strip(), parsed["v"] if list(parsed) == ["v"] else value.strip()
 
