@@ -174,8 +174,8 @@ def mutation(draw, raw: dict):
 
 
 @st.composite
-def damaged(draw, text: str) -> bytes:
-    """The case file's bytes, sometimes damaged."""
+def damaged(draw, text: str) -> tuple[bytes, str]:
+    """The case file's bytes, sometimes damaged, and how."""
     data = text.encode()
     how = draw(st.sampled_from(["none"] * 8 + ["bytes", "truncate", "deep_array", "deep_table",
                                                "long_string", "huge_int", "colon"]))
@@ -194,7 +194,7 @@ def damaged(draw, text: str) -> bytes:
         data = data.replace(b"nu = 0.5", b"nu = " + b"9" * 100_000, 1)
     elif how == "colon":
         data = data.replace(b" = ", b": ", 1)
-    return data
+    return data, how
 
 
 SET_NAMES = ([f"{s}.{f.name}" for s, f in KEYS] + [f"boundaries.top.{f.name}" for f in
@@ -224,7 +224,8 @@ def inputs(draw):
     base = draw(st.sampled_from(BASES))
     raw = _base(base)
     ops = [draw(mutation(raw)) for _ in range(draw(st.integers(0, 3)))]
-    return base, ops, draw(damaged(to_toml(raw))), draw(set_options())
+    data, how = draw(damaged(to_toml(raw)))
+    return base, [*ops, f"file: {how}"], data, draw(set_options())
 
 
 # --- the check ----------------------------------------------------------------------
