@@ -170,7 +170,7 @@ def axis_values(source: str, name: str, spec, max_points: int | None = None) -> 
     for k, v in (("start", start), ("stop", stop)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                 or abs(v) > 1e300:
-            raise CaseError(f"{where}.{k} = {show(v)}: must be a finite number")
+            raise CaseError(f"{where}.{k} = {show(v)}: must be a number in [-1e300, 1e300]")
     if isinstance(num, bool) or not isinstance(num, int) or num < 1:
         raise CaseError(f"{where}.num = {show(num)}: must be a whole number in [1, inf)")
     if max_points is not None and num > max_points:
