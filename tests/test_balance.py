@@ -17,6 +17,7 @@ import pytest
 from granular_fv.model.engine import Engine
 from granular_fv.numerics.fields import DPDY, NF
 from granular_fv.physics import balance
+from granular_fv.physics.energy_closure import SPHERE
 from granular_fv.workflows.manufactured import (
     VERIFICATION_GRAVITY,
     VERIFICATION_MATERIAL,
@@ -29,11 +30,13 @@ from granular_fv.workflows.manufactured import (
 STATE = ManufacturedState()
 
 
-def residual_errors(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """|discrete steady residual + W rates| (9, n) per unit volume, and each row's scale."""
+def residual_errors(n: int, energy_closure=SPHERE) -> tuple[np.ndarray, np.ndarray]:
+    """|discrete steady residual + W rates| (9, n) per unit volume, and each row's scale,
+    for the engine and the pointwise law with the same energy closure."""
     reference = verification_engine(n, STATE)  # walls carrying the exact wall data
     engine = Engine(VERIFICATION_MATERIAL, VERIFICATION_ORIENTATION, n, STATE.height,
-                    tuple(b.condition for b in reference.boundaries), VERIFICATION_GRAVITY)
+                    tuple(b.condition for b in reference.boundaries), VERIFICATION_GRAVITY,
+                    energy_closure=energy_closure)
     q = reference.state
     engine.set_state(q)
     engine.q.updateOld()
@@ -46,7 +49,7 @@ def residual_errors(n: int) -> tuple[np.ndarray, np.ndarray]:
                                 VERIFICATION_GRAVITY)
     rates = balance.rates(exact_q, exact_dq, source.flux_divergence(y, 0.0),
                           VERIFICATION_MATERIAL, VERIFICATION_ORIENTATION,
-                          VERIFICATION_GRAVITY)
+                          VERIFICATION_GRAVITY, energy_closure=energy_closure)
     expected = -balance.conserved_weights(exact_q, VERIFICATION_MATERIAL) * rates
     error = np.abs(residual[:DPDY] - expected)
     return error, np.max(np.abs(expected), axis=1)

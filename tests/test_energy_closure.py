@@ -20,7 +20,7 @@ from granular_fv.io.case import overrides_from_file
 from granular_fv.io.values import CaseError
 from granular_fv.model.engine import Engine
 from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NF, NU, TEMP
-from granular_fv.physics import balance, closures
+from granular_fv.physics import closures
 from granular_fv.physics.energy_closure import (
     SPHERE,
     EnergyClosure,
@@ -41,7 +41,6 @@ from granular_fv.workflows.manufactured import (
     VERIFICATION_GRAVITY,
     VERIFICATION_MATERIAL,
     VERIFICATION_ORIENTATION,
-    ManufacturedSource,
     ManufacturedState,
     verification_engine,
 )
@@ -133,23 +132,10 @@ def engine_with_closure(n, closure=CLOSURE):
 
 def energy_residual_error(n):
     """|discrete steady residual of the T row + (3/2) rho nu dT/dt| / scale inside."""
-    engine, q = engine_with_closure(n)
-    engine.set_state(q)
-    engine.q.updateOld()
-    engine.assemble(q, 0.0, None)
-    matrix, rhs = engine.equation.linear_system(engine.q.old.value, None)
-    residual = (matrix @ q.ravel() - rhs).reshape(NF, n) / engine.geometry.dy
-    y = engine.geometry.y
-    exact_q, exact_dq, _ = STATE.fields(y, 0.0)
-    source = ManufacturedSource(STATE, VERIFICATION_MATERIAL, VERIFICATION_ORIENTATION,
-                                VERIFICATION_GRAVITY)
-    rates = balance.rates(exact_q, exact_dq, source.flux_divergence(y, 0.0),
-                          VERIFICATION_MATERIAL, VERIFICATION_ORIENTATION,
-                          VERIFICATION_GRAVITY, energy_closure=CLOSURE)
-    expected = -balance.conserved_weights(exact_q, VERIFICATION_MATERIAL) * rates
-    inner = slice(n // 10, -(n // 10))
-    return np.max(np.abs(residual[TEMP] - expected[TEMP])[inner]) / np.max(
-        np.abs(expected[TEMP]))
+    from test_balance import residual_errors
+
+    error, scale = residual_errors(n, CLOSURE)
+    return np.max(error[TEMP][n // 10:-(n // 10)]) / scale[TEMP]
 
 
 def test_energy_row_is_the_pointwise_law_with_the_closure():
