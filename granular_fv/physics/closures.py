@@ -217,13 +217,11 @@ def density_heat_flux_factor(nu, restitution: float, nu_c: float = 0.67):
 
 
 def pressure_factor_derivative(nu, restitution: float, nu_c: float = 0.67, *, group=None):
-    """d/dnu of :func:`pressure_factor`: 1 + 4(1+e) nu g0 + 2(1+e) nu^2 g0'. Dimensionless."""
-    e = restitution
-    if group is not None:  # nu g0 + nu (g0 + nu g0') = G + nu G'
-        return 1.0 + 2.0 * (1.0 + e) * (group[0] + nu * group[1])
-    g0 = radial_distribution(nu, nu_c)
-    dg0 = radial_distribution_derivative(nu, nu_c)
-    return 1.0 + 2.0 * (1.0 + e) * (2.0 * nu * g0 + nu**2 * dg0)
+    """d/dnu of :func:`pressure_factor`: 1 + 4(1+e) nu g0 + 2(1+e) nu^2 g0'
+    = 1 + 2(1+e) (G + nu G'). Dimensionless."""
+    nu = np.asarray(nu, dtype=float)
+    g, dg = _contact_group(nu, nu_c) if group is None else group
+    return 1.0 + 2.0 * (1.0 + restitution) * (g + nu * dg)
 
 
 def shear_viscosity_factor_derivative(nu, restitution: float, nu_c: float = 0.67, *, group=None):
