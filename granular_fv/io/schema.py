@@ -63,7 +63,13 @@ KIND_KEYS: dict[str, dict] = {
     },
     "shear_cell": {
         "case": ALL, "material": ALL, "orientation": ALL, "temperature": ALL,
-        "flow": all_but("shear_rate"), "grid": ALL, "boundaries": ALL, "gravity": ALL,
+        "flow": all_but("shear_rate", "layer_depth"), "grid": ALL, "boundaries": ALL,
+        "gravity": ALL, "run": all_but("method"), "output": ALL, "solver": ALL,
+    },
+    "chute": {
+        "case": ALL, "material": ALL, "orientation": ALL,
+        "temperature": all_but("initial_tstar"),
+        "flow": only("nu", "layer_depth"), "grid": ALL, "boundaries": ALL, "gravity": ALL,
         "run": all_but("method"), "output": ALL, "solver": ALL,
     },
 }
@@ -166,6 +172,9 @@ class FlowSection:
     initial_perturbation: float = key(0.0, low=0.0, high=0.5,
                                       doc="relative amplitude of the initial cosine "
                                           "perturbation of nu and T")
+    layer_depth: float = key(30.0, low=0.0, low_open=True, unit="d",
+                             doc="chute: depth of the layer at rest, in particle diameters; "
+                                 "its hold-up is rho_p nu layer_depth d")
 
 
 @dataclass(frozen=True)
@@ -186,8 +195,9 @@ class BoundarySection:
     top, U = flow.wall_speed.  Physics of the conditions: docs/physics.md.
     """
 
-    type: str = key("no_slip", choices=("no_slip", "free_slip", "johnson_jackson"),
-                    doc="tangential velocity condition")
+    type: str = key("no_slip", choices=("no_slip", "free_slip", "johnson_jackson",
+                                        "free_surface"),
+                    doc="tangential velocity condition; free_surface: the top of a chute")
     specularity: float = key(0.5, low=0.0, high=1.0, doc="Johnson-Jackson phi_w",
                              only_with={"type": ("johnson_jackson",),
                                         "temperature": ("johnson_jackson",)})

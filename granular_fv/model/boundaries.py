@@ -9,6 +9,7 @@ type                Dirichlet data on the wall face        wall-cell sources
 ==================  =====================================  ============================
 :class:`NoSlipWall`  v_x = U_w, v_y = 0                    energy condition only
 :class:`FreeSlipWall`  v_y = 0 (zero traction)             energy condition only
+:class:`FreeSurface`  v_y = 0 (zero traction, adiabatic)   none
 :class:`JohnsonJacksonWall`  v_y = 0                       traction C_eff (U_w - v_P)
 ==================  =====================================  ============================
 
@@ -221,6 +222,14 @@ class FreeSlipWall(Wall):
     zero_shear_gradient = True
 
 
+class FreeSurface(FreeSlipWall):
+    """The top of a chute: a lid above the layer with zero traction, no mass and no energy
+    flux (docs/physics.md, "The free surface").  The layer's surface forms below it, where
+    the pressure of the dilute region above falls to ~0."""
+
+    velocity = "free_surface"
+
+
 class JohnsonJacksonWall(Wall):
     """Partial slip, traction C (U_w - v_w) (Johnson & Jackson 1987)."""
 
@@ -231,7 +240,8 @@ class JohnsonJacksonWall(Wall):
 
 
 #: Boundary classes by the case file's type name.
-BOUNDARY_TYPES = {cls.velocity: cls for cls in (NoSlipWall, FreeSlipWall, JohnsonJacksonWall)}
+BOUNDARY_TYPES = {cls.velocity: cls for cls in (NoSlipWall, FreeSlipWall, FreeSurface,
+                                                 JohnsonJacksonWall)}
 
 
 def make_boundary(condition: WallCondition, normal: float,

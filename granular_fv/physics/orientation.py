@@ -235,21 +235,29 @@ class OrientationParameters:
         return self.phi
 
     def relaxation(self, nu, aspect_ratio):
-        """psi at volume fraction nu (array or scalar)."""
+        """psi at volume fraction nu (array or scalar).
+
+        The fitted form diverges as nu^-3.5 for nu -> 0, far outside the range it was
+        made on; below that range (nu < FIT_RANGE_NU[0], the dilute region above a
+        chute's layer) it is held at its value at the range's lower end
+        (docs/physics.md section 5).
+        """
         if self.psi is None:
-            return relaxation_parameter_form(nu, aspect_ratio, self.psi_coefficients)
+            return relaxation_parameter_form(np.maximum(nu, FIT_RANGE_NU[0]), aspect_ratio,
+                                             self.psi_coefficients)
         if isinstance(self.psi, ParameterTable):
             return self.psi(nu, aspect_ratio)
         return np.full_like(np.asarray(nu, dtype=float), self.psi)
 
     def relaxation_derivative(self, nu, aspect_ratio):
-        """d psi/d nu at volume fraction nu: the form's, the table's, or 0 for a constant.
-
-        Same shape as ``nu``.
+        """d psi/d nu of :meth:`relaxation`: the form's (0 below its fit range), the
+        table's, or 0 for a constant.  Same shape as ``nu``.
         """
         if self.psi is None:
-            return relaxation_parameter_form_derivative(nu, aspect_ratio,
-                                                        self.psi_coefficients)
+            nu = np.asarray(nu, dtype=float)
+            slope = relaxation_parameter_form_derivative(np.maximum(nu, FIT_RANGE_NU[0]),
+                                                         aspect_ratio, self.psi_coefficients)
+            return np.where(nu > FIT_RANGE_NU[0], slope, 0.0)
         if isinstance(self.psi, ParameterTable):
             return self.psi.evaluate(nu, aspect_ratio)[1]
         return np.zeros_like(np.asarray(nu, dtype=float))

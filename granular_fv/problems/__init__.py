@@ -14,6 +14,7 @@ from granular_fv.problems.base import Problem
 PROBLEMS: dict[str, str] = {
     "homogeneous_shear": "granular_fv.problems.homogeneous_shear:HomogeneousShearProblem",
     "shear_cell": "granular_fv.problems.shear_cell:ShearCellProblem",
+    "chute": "granular_fv.problems.chute:ChuteProblem",
 }
 
 

@@ -19,15 +19,16 @@ from granular_fv.physics.closures import pressure
 from granular_fv.problems.base import EngineModel, Problem
 
 
-def walls_from_case(case) -> tuple[WallCondition, WallCondition]:
-    """The engine's walls: ``case.boundary("bottom")`` at y = 0 moving at -U/2 and
-    ``case.boundary("top")`` at y = H moving at +U/2 (U = flow.wall_speed)."""
-    u = case.flow.wall_speed
+def walls_from_case(case, speeds=None) -> tuple[WallCondition, WallCondition]:
+    """The engine's walls: ``case.boundary("bottom")`` at y = 0 and ``case.boundary("top")``
+    at y = H, moving at ``speeds`` [m/s] (default -U/2 and +U/2, U = flow.wall_speed)."""
+    if speeds is None:
+        speeds = (-0.5 * case.flow.wall_speed, 0.5 * case.flow.wall_speed)
     walls = []
-    for side, sign in (("bottom", -1.0), ("top", 1.0)):
+    for side, speed in zip(("bottom", "top"), speeds, strict=True):
         b = case.boundary(side)
         a_wall = tuple(float(v) for v in case.boundary_orientation(side))
-        walls.append(WallCondition(b.type, sign * 0.5 * u, b.specularity, b.temperature,
+        walls.append(WallCondition(b.type, speed, b.specularity, b.temperature,
                                    b.wall_temperature, b.wall_restitution, b.orientation,
                                    a_wall))
     return tuple(walls)

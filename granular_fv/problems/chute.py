@@ -1,0 +1,129 @@
+"""Inclined chute (case kind ``chute``): a layer on a base inclined at beta, under gravity.
+
+x runs down the slope, y normal to the base (docs/physics.md section 1), so
+g = |g| (sin beta, -cos beta).  The base (y = 0, ``[boundaries.bottom]``) is
+no-slip or Johnson-Jackson; the top of the domain (y = H,
+``[boundaries.top]``, type ``free_surface``) is a lid with zero traction and no
+mass or energy flux, high enough above the layer that the granular "atmosphere"
+between the layer's surface and the lid is dilute: there the pressure falls to
+~0 over a few diameters (its scale height is T/(g cos beta)), so the layer has a
+free surface (docs/physics.md, "The free surface").  The hold-up is the mass
+of the initial state, conserved exactly.  Outputs are made dimensionless with
+sqrt(g d) (the nominal rate is (g/d)^(1/2)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granular_fv.io.snapshots import WALL_FIELDS
+from granular_fv.model.engine import Engine, SweepSettings
+from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX
+from granular_fv.physics.closures import pressure, pressure_factor
+from granular_fv.problems.base import EngineModel, Problem
+from granular_fv.problems.shear_cell import (
+    gravity_vector,
+    prescribed_temperature,
+    wall_outputs,
+    walls_from_case,
+)
+
+#: e-folding length of the initial volume fraction above the layer, in diameters.
+SURFACE_WIDTH_D = 1.0
+
+
+def chute_diagnostics(y: np.ndarray, dy: float, nu, vx, density: float) -> dict[str, float]:
+    """Depth-integrated quantities of a chute profile (docs/physics.md, "Chute diagnostics").
+
+    ``holdup`` M = rho_p int nu dy [kg/m^2]; ``mean_nu`` the mass-weighted mean
+    int nu^2 dy / int nu dy; ``flow_depth`` h = int nu dy / mean_nu [m], the depth of a
+    uniform layer with that mass and volume fraction; ``mean_velocity`` the mass-weighted
+    int nu v_x dy / int nu dy [m/s]; ``surface_velocity`` v_x at y = h [m/s];
+    ``mass_flux`` rho_p int nu v_x dy [kg/(m s)]; ``kinetic_energy`` (1/2) rho_p int nu v_x^2
+    dy [J/m^2].
+    """
+    mass = float(np.sum(nu) * dy)
+    mean_nu = float(np.sum(nu * nu) * dy / mass)
+    depth = mass / mean_nu
+    return {"holdup": density * mass, "mean_nu": mean_nu, "flow_depth": depth,
+            "mean_velocity": float(np.sum(nu * vx) * dy / mass),
+            "surface_velocity": float(np.interp(depth, y, vx)),
+            "mass_flux": density * float(np.sum(nu * vx) * dy),
+            "kinetic_energy": 0.5 * density * float(np.sum(nu * vx**2) * dy)}
+
+
+class ChuteProblem(Problem):
+    """The 1D chute from rest."""
+
+    kind = "chute"
+    wall_fields = WALL_FIELDS
+
+    @property
+    def depth(self) -> float:
+        """The layer depth at rest [m]."""
+        return self.case.flow.layer_depth * self.case.material.diameter
+
+    def engine(self) -> Engine:
+        case = self.case
+        return Engine(case.material_model(), case.orientation_model(), case.grid.ny,
+                      case.grid.height, walls_from_case(case, speeds=(0.0, 0.0)),
+                      gravity_vector(case),
+                      SweepSettings(case.solver.sweep_tol, case.solver.max_sweeps,
+                                    assembly=case.solver.assembly),
+                      prescribed_temperature=prescribed_temperature(case),
+                      orientation_diffusivity=case.orientation.diffusivity,
+                      density_gradient_flux=case.temperature.density_gradient_flux)
+
+    def model(self) -> EngineModel:
+        return EngineModel(self.engine(), self.case.shear_rate())
+
+    def initial_state(self, model) -> np.ndarray:
+        """At rest in hydrostatic balance: nu = flow.nu in the layer, falling off above it
+        as nu / (1 + exp((y - depth)/d)); T such that p = rho_p T f1(nu) carries the weight
+        above each cell, p = rho_p g cos(beta) int_y^H nu dy' (in the dilute region this
+        is T = g cos(beta) d: its scale height is one diameter); the given A."""
+        case, engine = self.case, model.engine
+        d, y, dy = case.material.diameter, engine.geometry.y, engine.geometry.dy
+        q = np.zeros((len(ENGINE_FIELDS), len(y)))
+        q[NU] = case.flow.nu / (1.0 + np.exp(np.minimum((y - self.depth) / (
+            SURFACE_WIDTH_D * d), 700.0)))
+        above = (np.cumsum(q[NU][::-1])[::-1] - 0.5 * q[NU]) * dy
+        m = case.material_model()
+        q[TEMP] = -gravity_vector(case)[1] * above / pressure_factor(q[NU], m.restitution,
+                                                                      m.nu_c)
+        if case.temperature.mode == "prescribed":
+            q[TEMP] = prescribed_temperature(case)
+        q[A_ROWS] = case.initial_orientation()[:, None]
+        q[DPDY] = engine.cell_pressure_gradient(q)
+        return q
+
+    def field_scales(self) -> np.ndarray:
+        """nu; velocities sqrt(g h); T: g d (T* = T/(g d) is O(1)); G: p/dy."""
+        case = self.case
+        g, d = case.gravity.magnitude, case.material.diameter
+        s = np.ones(len(ENGINE_FIELDS))
+        s[NU] = case.flow.nu
+        s[VX] = s[1 + VX] = np.sqrt(g * self.depth)
+        s[TEMP] = g * d
+        dy = case.grid.height / case.grid.ny
+        s[DPDY] = pressure(case.flow.nu, s[TEMP], case.material_model()) / dy
+        return s
+
+    @property
+    def grid(self) -> dict:
+        ny, h = self.case.grid.ny, self.case.grid.height
+        return {"y": (np.arange(ny) + 0.5) * (h / ny)}
+
+    def state_from_snapshot(self, fields: dict) -> np.ndarray:
+        return np.array([fields[name] for name in ENGINE_FIELDS])
+
+    def final_scalars(self, sim) -> dict:
+        fields, walls = sim.snapshot()
+        final = {k: float(np.mean(v)) for k, v in fields.items()}
+        final.update(wall_outputs(walls))
+        geometry = sim.engine.geometry
+        final.update(chute_diagnostics(geometry.y, geometry.dy, fields["nu"], fields["vx"],
+                                       self.case.material.density))
+        final["rate"] = sim.rate
+        final["max_mass_correction"] = sim.engine.max_mass_correction
+        return final
