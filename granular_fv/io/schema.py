@@ -63,13 +63,13 @@ KIND_KEYS: dict[str, dict] = {
     },
     "shear_cell": {
         "case": ALL, "material": ALL, "orientation": ALL, "temperature": ALL,
-        "flow": all_but("shear_rate", "layer_depth"), "grid": ALL, "boundaries": ALL,
+        "flow": all_but("shear_rate", "layer_depth", "start"), "grid": ALL, "boundaries": ALL,
         "gravity": ALL, "run": all_but("method"), "output": ALL, "solver": ALL,
     },
     "chute": {
         "case": ALL, "material": ALL, "orientation": ALL,
         "temperature": all_but("initial_tstar"),
-        "flow": only("nu", "layer_depth"), "grid": ALL, "boundaries": ALL, "gravity": ALL,
+        "flow": only("nu", "layer_depth", "start"), "grid": ALL, "boundaries": ALL, "gravity": ALL,
         "run": all_but("method"), "output": ALL, "solver": ALL,
     },
 }
@@ -172,6 +172,9 @@ class FlowSection:
     initial_perturbation: float = key(0.0, low=0.0, high=0.5,
                                       doc="relative amplitude of the initial cosine "
                                           "perturbation of nu and T")
+    start: str = key("bagnold", choices=("bagnold", "rest"),
+                     doc="chute: start from the local-balance (Bagnold) profile at the core "
+                         "volume fraction of the slope, or from rest")
     layer_depth: float = key(30.0, low=0.0, low_open=True, unit="d",
                              doc="chute: depth of the layer at rest, in particle diameters; "
                                  "its hold-up is rho_p nu layer_depth d")

@@ -82,6 +82,8 @@ class SweepSettings:
     max_sweeps: int = 12  # give up (the step is then cut) after this many sweeps
     smoothing: float = 0.5  # pressure-smoothing coefficient xi: D = xi dy / (rho_p c)
     assembly: str = "block"  # "block" (BlockFiniteVolumeTerm) or "terms" (FiPy's generic terms)
+    upwind_mass: bool = False  # upwind nu in the advective mass flux (dilute regions)
+    nu_floor: float = 0.0  # iterates' nu is held >= this (0: off; the vacuum of a chute)
 
 
 class Engine:
@@ -119,6 +121,7 @@ class Engine:
         self._scale_hint = np.ones(NF)
         self._scale_hint[[VX, VY]] = max(abs(b.wall_velocity) for b in self.boundaries) or 1.0
         self.max_mass_correction = 0.0  # largest relative shift of mean(nu) in a step
+        self.floor_mass = 0.0  # volume fraction added by nu_floor, summed over cells and sweeps
         self.mesh = fipy.Grid1D(nx=ny, dx=self.geometry.dy)
         self.q = fipy.CellVariable(mesh=self.mesh, elementshape=(NF,), value=0.0, hasOld=True)
         self.solver = linear_solver()
@@ -298,6 +301,17 @@ class Engine:
         return bool(np.all(np.isfinite(q)) and np.all(q[TEMP] > 0.0) and np.all(q[NU] > 0.0)
                     and np.all(q[NU] < self.material.nu_c))
 
+    def _apply_floor(self, q1: np.ndarray) -> np.ndarray:
+        """Hold nu >= ``nu_floor`` (when set) in an iterate; the volume fraction added is
+        summed in ``floor_mass`` and taken back by the exact-mass step."""
+        floor = self.sweep_settings.nu_floor
+        if floor > 0.0 and np.any(q1[NU] < floor):
+            low = q1[NU] < floor
+            self.floor_mass += float(np.sum(floor - q1[NU][low]))
+            q1[NU][low] = floor
+            self.q.setValue(q1)
+        return q1
+
     def _restore_total_mass(self, q1: np.ndarray, dt: float, t_new: float) -> None:
         """Set the mean of nu from the exact conservation law (uniform cells).
 
@@ -315,7 +329,10 @@ class Engine:
         shift = (target - q1[NU].sum()) / g.n
         self.max_mass_correction = max(self.max_mass_correction,
                                        abs(shift) / max(abs(target) / g.n, 1e-300))
-        q1[NU] += shift
+        if self.sweep_settings.nu_floor > 0.0:  # proportional: keeps nu above the floor
+            q1[NU] *= target / q1[NU].sum()
+        else:
+            q1[NU] += shift
         self.q.setValue(q1)
 
     def step(self, dt: float, t_new: float, scales: np.ndarray):
@@ -337,7 +354,7 @@ class Engine:
             q0 = self.state
             self.assemble(q0, t_new, dt)
             residual = float(self.equation.sweep(var=self.q, dt=dt, solver=self.solver))
-            q1 = self.state
+            q1 = self._apply_floor(self.state)
             if not self._admissible_iterate(q1):  # the step is too large: cut it
                 return False, sweep, residual, np.inf
             update = float(np.max(np.abs(q1 - q0) / scales[:, None]))

@@ -23,6 +23,13 @@ import numpy as np
 from granular_fv.numerics.fields import DPDY, NU, TEMP, VY
 
 
+def upwind_face_values(cell: np.ndarray, velocity_f: np.ndarray) -> np.ndarray:
+    """Face values (faces,) from the upwind cell of each interior face (walls: 0)."""
+    face = np.zeros(len(cell) + 1)
+    face[1:-1] = np.where(velocity_f[1:-1] > 0.0, cell[:-1], cell[1:])
+    return face
+
+
 def add_mass(engine, system, it) -> None:
     """Mass balance rows; sets ``it.pressure_factor`` (and its slope) and ``it.mass_flux``."""
     g, m = engine.geometry, engine.material
@@ -30,9 +37,19 @@ def add_mass(engine, system, it) -> None:
     nu, temp = q0[NU], q0[TEMP]
     nu_f, vy_f = it.face[NU], it.face[VY]
     interior = g.interior
-    system.convection[NU, NU] += vy_f * interior
-    system.convection[NU, VY] += nu_f * interior
-    system.source[NU] += g.divergence(nu_f * vy_f * interior)
+    upwind = engine.sweep_settings.upwind_mass
+    if upwind:
+        # first-order upwind nu in the advective flux nu v_y: keeps nu > 0 where the
+        # flow is dilute (the region above a chute's layer); Newton in both factors
+        nu_up = upwind_face_values(nu, vy_f) * interior
+        system.convection[NU, VY] += nu_up
+        rising = (vy_f > 0.0)[1:-1]
+        system.pair_flux_coupling(NU, NU, np.where(rising, vy_f[1:-1], 0.0),
+                                  np.where(rising, 0.0, vy_f[1:-1]), q0)
+    else:
+        system.convection[NU, NU] += vy_f * interior
+        system.convection[NU, VY] += nu_f * interior
+        system.source[NU] += g.divergence(nu_f * vy_f * interior)
     cc = it.cell_closures
     p = cc["pressure"]
     pf, dpf = p / (rho * temp), cc["d_pressure"] / (rho * temp)
@@ -42,6 +59,9 @@ def add_mass(engine, system, it) -> None:
     # cell gradients G], with G an unknown of its own so that all of F is implicit
     sound_f = np.sqrt(g.face_average(temp * dpf))
     d_smooth = engine.sweep_settings.smoothing * g.dy / (rho * sound_f) * interior
+    if upwind:  # the smoothing corrects the face velocity: carry it with the upwind nu
+        d_smooth = d_smooth * nu_up / np.where(interior > 0, nu_f, 1.0)
+        nu_f = nu_up
     smooth_flux = -d_smooth * (g.face_difference(p) - g.face_average(q0[DPDY]))
     system.diffusion[NU, NU] += d_smooth * p_nu_f
     system.diffusion[NU, TEMP] += d_smooth * c_temp_f

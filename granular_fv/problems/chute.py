@@ -19,6 +19,7 @@ import numpy as np
 from granular_fv.io.snapshots import WALL_FIELDS
 from granular_fv.model.engine import Engine, SweepSettings
 from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX
+from granular_fv.physics.chute import bagnold_velocity, core_volume_fraction, steady_band
 from granular_fv.physics.closures import pressure, pressure_factor
 from granular_fv.problems.base import EngineModel, Problem
 from granular_fv.problems.shear_cell import (
@@ -28,6 +29,9 @@ from granular_fv.problems.shear_cell import (
     walls_from_case,
 )
 
+#: Smallest volume fraction of an iterate: the lid's cells are a near vacuum, where a Newton
+#: update can overshoot below zero (docs/physics.md, "The free surface").
+NU_FLOOR = 1e-12
 #: e-folding length of the initial volume fraction above the layer, in diameters.
 SURFACE_WIDTH_D = 1.0
 
@@ -69,7 +73,8 @@ class ChuteProblem(Problem):
                       case.grid.height, walls_from_case(case, speeds=(0.0, 0.0)),
                       gravity_vector(case),
                       SweepSettings(case.solver.sweep_tol, case.solver.max_sweeps,
-                                    assembly=case.solver.assembly),
+                                    assembly=case.solver.assembly, upwind_mass=True,
+                                    nu_floor=NU_FLOOR),
                       prescribed_temperature=prescribed_temperature(case),
                       orientation_diffusivity=case.orientation.diffusivity,
                       density_gradient_flux=case.temperature.density_gradient_flux)
@@ -77,16 +82,36 @@ class ChuteProblem(Problem):
     def model(self) -> EngineModel:
         return EngineModel(self.engine(), self.case.shear_rate())
 
+    def start_profile(self) -> tuple[float, float, float]:
+        """(nu, depth [m], beta [deg]) of the initial layer: at rest, flow.nu over
+        flow.layer_depth; "bagnold", the core nu of the local balance at beta (at the
+        nearest angle inside the band, a tenth of a degree from its edge, when beta is
+        outside it), over the depth that holds the same mass."""
+        case = self.case
+        nu, beta = case.flow.nu, case.gravity.incline_deg
+        if case.flow.start == "rest":
+            return nu, self.depth, beta
+        m = case.material
+        low, high, _ = steady_band(m.restitution, m.nu_c)
+        beta_start = min(max(beta, low + 0.1), high - 0.1)
+        core = core_volume_fraction(beta_start, m.restitution, m.nu_c)
+        return core, self.depth * nu / core, beta_start
+
     def initial_state(self, model) -> np.ndarray:
-        """At rest in hydrostatic balance: nu = flow.nu in the layer, falling off above it
-        as nu / (1 + exp((y - depth)/d)); T such that p = rho_p T f1(nu) carries the weight
-        above each cell, p = rho_p g cos(beta) int_y^H nu dy' (in the dilute region this
-        is T = g cos(beta) d: its scale height is one diameter); the given A."""
+        """In hydrostatic balance: nu uniform in the layer (:meth:`start_profile`),
+        falling off above it as nu / (1 + exp((y - depth)/d)); T such that
+        p = rho_p T f1(nu) carries the weight above each cell,
+        p = rho_p g cos(beta) int_y^H nu dy' (in the dilute region this is
+        T = g cos(beta) d: a scale height of one diameter); v_x at rest or the
+        local-balance profile (no slip at the base); the given A."""
         case, engine = self.case, model.engine
         d, y, dy = case.material.diameter, engine.geometry.y, engine.geometry.dy
+        nu, depth, beta = self.start_profile()
         q = np.zeros((len(ENGINE_FIELDS), len(y)))
-        q[NU] = case.flow.nu / (1.0 + np.exp(np.minimum((y - self.depth) / (
-            SURFACE_WIDTH_D * d), 700.0)))
+        q[NU] = nu / (1.0 + np.exp(np.minimum((y - depth) / (SURFACE_WIDTH_D * d), 700.0)))
+        if case.flow.start == "bagnold":
+            q[VX] = bagnold_velocity(y, depth, nu, beta, case.gravity.magnitude,
+                                     case.material_model())
         above = (np.cumsum(q[NU][::-1])[::-1] - 0.5 * q[NU]) * dy
         m = case.material_model()
         q[TEMP] = -gravity_vector(case)[1] * above / pressure_factor(q[NU], m.restitution,
@@ -126,4 +151,5 @@ class ChuteProblem(Problem):
                                        self.case.material.density))
         final["rate"] = sim.rate
         final["max_mass_correction"] = sim.engine.max_mass_correction
+        final["floor_mass_fraction"] = sim.engine.floor_mass / float(np.sum(fields["nu"]))
         return final
