@@ -23,6 +23,7 @@ from granular_fv.workflows.study import load_study
 SHEAR_CELL = CASES / "shear_cell.toml"
 ADIABATIC = CASES / "shear_cell_adiabatic.toml"
 HOMOGENEOUS = CASES / "homogeneous_shear.toml"
+CHUTE = CASES / "chute.toml"
 
 #: Which keys apply to each case kind (docs/user_guide.md), written out independently of
 #: the table in granular_fv.io.schema.
@@ -51,8 +52,22 @@ EXPECTED_KEYS = {
         "output": {"every", "progress", "exact_times"},
         "solver": {"sweep_tol", "max_sweeps", "assembly"},
     },
+    "chute": {
+        "case": {"kind", "title"},
+        "material": {"density", "diameter", "restitution", "aspect_ratio", "alpha", "nu_c"},
+        "orientation": {"phi", "psi", "initial", "diffusivity"},
+        "temperature": {"mode", "tstar", "density_gradient_flux", "dissipation"},
+        "flow": {"nu", "layer_depth", "start"},
+        "grid": {"ny", "nx", "height"},
+        "boundaries": {"type", "specularity", "temperature", "wall_temperature",
+                       "wall_restitution", "orientation", "wall_orientation"},
+        "gravity": {"magnitude", "incline_deg"},
+        "run": {"t_end", "dt", "dt_max", "steady_tol", "max_wall_time", "max_steps"},
+        "output": {"every", "progress", "exact_times"},
+        "solver": {"sweep_tol", "max_sweeps", "assembly"},
+    },
 }
-BASE = {"homogeneous_shear": HOMOGENEOUS, "shear_cell": SHEAR_CELL}
+BASE = {"homogeneous_shear": HOMOGENEOUS, "shear_cell": SHEAR_CELL, "chute": CHUTE}
 
 
 def same(a, b):

@@ -1,4 +1,5 @@
-"""Figures from snapshot files: time histories (0D) or profiles and histories (1D)."""
+"""Figures from snapshot files: time histories (0D), profiles and histories (1D), and
+for a chute profiles against y/d with the start-up history."""
 
 from __future__ import annotations
 
@@ -8,10 +9,13 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import json  # noqa: E402
+
 import numpy as np  # noqa: E402
 
 from granular_fv.errors import InputError  # noqa: E402
 from granular_fv.io.snapshots import open_snapshots  # noqa: E402
+from granular_fv.physics.chute import chute_diagnostics  # noqa: E402
 
 HISTORY_0D = (("Tstar", "T / (d γ̇)²"), ("S", "S"), ("theta", "θ [deg]"),
               ("tau_over_p", "τ / p"), ("viscosity_star", "τ / (ρ_p d T^½ γ̇)"),
@@ -26,7 +30,10 @@ def plot_file(path, output=None) -> Path:
     if ds.sizes["time"] == 0:
         raise InputError(f"{path}: holds no snapshot yet (a run is writing it); plot it later")
     out = Path(output) if output else Path(path).with_suffix(".png")
-    if "y" in ds.dims:
+    case = json.loads(ds.attrs["case"])
+    if case["case"]["kind"] == "chute":
+        fig = _chute(ds, case)
+    elif "y" in ds.dims:
         fig = _profiles(ds)
     else:
         fig = _histories(ds)
@@ -80,6 +87,40 @@ def _profiles(ds):
             ax.legend(fontsize=7)
         else:
             ax.plot(t, series.values)
+        _time_axis(ax, t)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    return fig
+
+
+def _chute(ds, case):
+    """Profiles of nu, v_x, T, S, theta and tau/p against y/d at up to five times, and the
+    start-up history of the surface velocity, the depth-averaged velocity and the kinetic
+    energy (physics.chute.chute_diagnostics)."""
+    fig, axes = plt.subplots(3, 3, figsize=(12, 10))
+    d, rho = case["material"]["diameter"], case["material"]["density"]
+    y = ds.y.values
+    nt = ds.sizes["time"]
+    picks = sorted(set(np.linspace(0, nt - 1, min(nt, 5)).astype(int)))
+    for ax, (name, label) in zip(axes.flat[:6], PROFILES_1D, strict=True):
+        if _absent(ax, ds, name):
+            continue
+        for k in picks:
+            ax.plot(ds[name].values[k], y / d, label=f"t = {float(ds.time[k]):.3g} s",
+                    lw=2 if k == nt - 1 else 1, alpha=1 if k == nt - 1 else 0.5)
+        ax.set_xlabel(label)
+        ax.set_ylabel("y / d")
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=7)
+    t = ds.time.values
+    dy = float(y[1] - y[0]) if len(y) > 1 else 1.0
+    series = [chute_diagnostics(y, dy, nu, vx, rho)
+              for nu, vx in zip(ds["nu"].values, ds["vx"].values, strict=True)]
+    for ax, (key, label) in zip(axes.flat[6:], (("surface_velocity", "surface v_x [m/s]"),
+                                                ("mean_velocity", "depth-averaged v_x [m/s]"),
+                                                ("kinetic_energy", "kinetic energy [J/m²]")),
+                                strict=True):
+        ax.plot(t, [s[key] for s in series], marker=".")
         _time_axis(ax, t)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)

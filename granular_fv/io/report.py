@@ -13,6 +13,13 @@ SUMMARY_FIELDS = ("nu", "vx", "T", "Tstar", "S", "theta", "p", "tau", "tau_over_
                   "viscosity_star")
 
 
+def _scalar_text(name: str, value: float) -> str:
+    """A final scalar as printed; theta of an isotropic state is undefined."""
+    if name == "theta" and not np.isfinite(value):
+        return "undefined (isotropic)"
+    return f"{value:.6g}"
+
+
 def info_text(path) -> str:
     """The summary; a damaged file raises SnapshotFileError (exit 2) in open_snapshots."""
     ds = open_snapshots(path)
@@ -34,6 +41,13 @@ def info_text(path) -> str:
         return "\n".join(lines)
     lines.append(f"snapshots: {nt}, t = {float(ds.time[0]):.6g} .. {float(ds.time[-1]):.6g} s, "
                  f"last step {int(ds.step[-1])}")
+    if "status" in ds.attrs:
+        message = ds.attrs.get("status_message", "")
+        lines.append(f"status: {ds.attrs['status']}" + (f" ({message})" if message else ""))
+    final = {k[6:]: v for k, v in ds.attrs.items() if k.startswith("final_")}
+    if final:
+        lines.append("final scalars:")
+        lines.extend(f"  {k:21s} {_scalar_text(k, v)}" for k, v in final.items())
     lines.append("final state (min / mean / max):")
     last = ds.isel(time=-1)
     for name in SUMMARY_FIELDS:

@@ -26,7 +26,6 @@ import datetime as _dt
 import logging
 import numbers
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
@@ -35,6 +34,13 @@ import numpy as np
 from granular_fv.errors import InputError
 from granular_fv.io.case import CaseError, case_from_json
 from granular_fv.io.locks import FileLock, lock_path, open_hdf5, superblock, unreadable, writer_of
+from granular_fv.io.snapshot_fields import (  # noqa: F401 (the layout's names, used here too)
+    DERIVED_FIELDS,
+    STATE_FIELDS,
+    WALL_FIELDS,
+    WALLS,
+    FieldSpec,
+)
 from granular_fv.version import __version__
 
 log = logging.getLogger(__name__)
@@ -43,55 +49,6 @@ FORMAT = "granular_fv.io.snapshots"
 FORMAT_VERSION = 1
 
 
-@dataclass(frozen=True)
-class FieldSpec:
-    """Name, units and description of a stored field."""
-
-    name: str
-    units: str
-    long_name: str
-
-
-#: Fields every run writes, with units.
-STATE_FIELDS = (
-    FieldSpec("nu", "1", "solid volume fraction"),
-    FieldSpec("vx", "m/s", "velocity along x (flow)"),
-    FieldSpec("vy", "m/s", "velocity along y (gradient)"),
-    FieldSpec("T", "m^2/s^2", "granular temperature"),
-    FieldSpec("Axx", "1", "orientation tensor A_xx"),
-    FieldSpec("Ayy", "1", "orientation tensor A_yy"),
-    FieldSpec("Axy", "1", "orientation tensor A_xy"),
-    FieldSpec("Axz", "1", "orientation tensor A_xz"),
-    FieldSpec("Ayz", "1", "orientation tensor A_yz"),
-)
-DERIVED_FIELDS = (
-    FieldSpec("S", "1", "alignment: largest eigenvalue of (3/2) A'"),
-    FieldSpec("theta", "degree", "angle of the director from x in the x-y plane (NaN where "
-              "A is isotropic, S < 1e-10: the director is undefined)"),
-    FieldSpec("p", "Pa", "particle pressure"),
-    FieldSpec("tau", "Pa", "shear stress -sigma_xy"),
-    FieldSpec("sigma_yy", "Pa", "normal stress sigma_yy (compressive positive)"),
-    FieldSpec("dpdy", "Pa/m", "pressure gradient dp/dy at cells (engine unknown G)"),
-    FieldSpec("production", "W/m^3", "stress working -sigma:D"),
-    FieldSpec("dissipation", "W/m^3", "collisional dissipation Gamma"),
-    FieldSpec("Tstar", "1", "T/(d gamma_dot)^2 with the imposed or nominal shear rate"),
-    FieldSpec("p_star", "1", "p/(rho_p d^2 gamma_dot^2)"),
-    FieldSpec("tau_star", "1", "tau/(rho_p d^2 gamma_dot^2)"),
-    FieldSpec("tau_over_p", "1", "stress ratio tau/p"),
-    FieldSpec("viscosity_star", "1", "tau/(rho_p d T^(1/2) gamma_dot)"),
-)
-
-
-#: Quantities at the two walls (bottom y = 0, top y = H), written by cases with walls.
-WALL_FIELDS = (
-    FieldSpec("slip_velocity", "m/s", "v_x - U_w on the wall face"),
-    FieldSpec("shear_stress", "Pa", "tau = -sigma_xy on the wall face (x-momentum flux)"),
-    FieldSpec("normal_stress", "Pa", "sigma_yy on the wall face (y-momentum flux)"),
-    FieldSpec("temperature", "m^2/s^2", "granular temperature on the wall face"),
-    FieldSpec("energy_flux", "W/m^2", "flux of fluctuation energy from the wall into the flow"),
-)
-#: The walls, in storage order.
-WALLS = ("bottom", "top")
 
 
 class SnapshotFileError(InputError):
@@ -182,6 +139,16 @@ class SnapshotWriter:
                              f"({_one_line(err)}); the file holds the snapshots before it") \
                 from None
         self.count = n + 1
+
+    def finish(self, status: str, message: str, final: Mapping[str, float]) -> None:
+        """Record how the run ended: root attributes ``status`` and ``status_message``, and
+        the final scalars as attributes of the group ``/final``."""
+        f = self.file
+        f.attrs.update(status=status, status_message=message)
+        group = f.require_group("final")
+        for key, value in final.items():
+            group.attrs[key] = float(value)
+        f.flush()
 
     def close(self):
         try:
@@ -394,4 +361,6 @@ def open_snapshots(path):
             for name, ds in f["walls"].items():
                 data[f"wall_{name}"] = (("time", "wall"), ds[:n], dict(ds.attrs))
         attrs = {k: _text(v) for k, v in f.attrs.items()}
+        if "final" in f:  # the final scalars of a finished run, as "final_<name>"
+            attrs.update({f"final_{k}": float(v) for k, v in f["final"].attrs.items()})
     return xr.Dataset(data, coords=coords, attrs=attrs)

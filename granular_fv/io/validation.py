@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from granular_fv.io import schema
+from granular_fv.io.chute_checks import check_free_surface
 from granular_fv.io.schema import (
     BOUNDARY_SIDES,
     LAYOUT,
@@ -301,37 +302,6 @@ def _check_orientation_key(src: str, name: str, value) -> None:
         raise CaseError(f"{src}: key {name} = {show(value)}: {why}")
 
 
-def _check_free_surface(c: Case, data: _Input) -> None:
-    """A chute has a base below and a free surface on top, with room above the layer."""
-    src = c.source
-    for side in BOUNDARY_SIDES:
-        b, name = c.boundary(side), data.name(("boundaries", side, "type"),
-                                              f"boundaries.{side}.type")
-        surface = b.type == "free_surface"
-        if surface != (c.kind == "chute" and side == "top"):
-            raise CaseError(f"{src}: key {name} = {b.type!r}: type \"free_surface\" is the top "
-                            f"of a chute and only that; a chute's base is \"no_slip\" or "
-                            f"\"johnson_jackson\"" if surface or c.kind != "chute" else
-                            f"{src}: key {name} = {b.type!r}: the top of a chute must be "
-                            f"\"free_surface\"")
-        if surface and b.temperature != "adiabatic":
-            raise CaseError(f"{src}: key boundaries.top.temperature = {b.temperature!r}: no "
-                            f"energy crosses a free surface, must be \"adiabatic\"")
-    if c.kind != "chute":
-        return
-    if c.boundary("bottom").type == "free_slip":
-        raise CaseError(f"{src}: key boundaries.bottom.type = \"free_slip\": a chute's base "
-                        f"must hold the layer, must be \"no_slip\" or \"johnson_jackson\"")
-    if c.gravity.magnitude <= 0.0:
-        raise CaseError(f"{src}: key gravity.magnitude = {c.gravity.magnitude!r}: a chute "
-                        f"flows under gravity, must be in (0, inf)")
-    depth = c.flow.layer_depth * c.material.diameter
-    if c.grid.height < 1.2 * depth:
-        raise CaseError(f"{src}: key grid.height = {c.grid.height!r}: the free surface needs "
-                        f"room above the layer (flow.layer_depth d = {depth:g} m), must be in "
-                        f"[{1.2 * depth:g}, inf)")
-
-
 def _cross_checks(c: Case, data: _Input) -> None:
     src = c.source
     if c.flow.nu >= c.material.nu_c:
@@ -349,7 +319,7 @@ def _cross_checks(c: Case, data: _Input) -> None:
         name = f"boundaries.{side}.wall_orientation"
         _check_orientation_key(src, data.name(("boundaries", side, "wall_orientation"), name),
                                c.boundary(side).wall_orientation)
-    _check_free_surface(c, data)
+    check_free_surface(c, data.name)
     if c.kind in ("shear_cell", "chute") and c.grid.ny < 2:
         raise CaseError(f"{src}: key grid.ny = {c.grid.ny}: a shear cell needs at least two "
                         f"cells between its walls, must be in [2, 100000]")

@@ -343,7 +343,8 @@ class Engine:
         approaches to a steady state are resolved), but never below
         ``UPDATE_FLOOR`` (round-off).
         Returns (converged, sweeps, residual, update); an iterate outside
-        0 < nu < nu_c, T > 0 ends the step unconverged (the caller cuts it).
+        0 < nu < nu_c, T > 0, or a singular linear system, ends the step
+        unconverged (the caller cuts it).
         On return the variable holds the last iterate; the caller accepts or
         restores it.
         """
@@ -353,7 +354,11 @@ class Engine:
         for sweep in range(1, self.sweep_settings.max_sweeps + 1):
             q0 = self.state
             self.assemble(q0, t_new, dt)
-            residual = float(self.equation.sweep(var=self.q, dt=dt, solver=self.solver))
+            try:
+                residual = float(self.equation.sweep(var=self.q, dt=dt, solver=self.solver))
+            except RuntimeError as err:  # SuperLU: "Factor is exactly singular"
+                log.debug("sweep %d: the linear solve failed (%s)", sweep, err)
+                return False, sweep, residual, np.inf
             q1 = self._apply_floor(self.state)
             if not self._admissible_iterate(q1):  # the step is too large: cut it
                 return False, sweep, residual, np.inf

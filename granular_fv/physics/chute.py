@@ -68,3 +68,23 @@ def bagnold_velocity(y, depth: float, nu: float, beta_deg: float, gravity: float
     c = np.sin(beta) / (m.diameter * f2) * np.sqrt(gravity * nu * f1 / np.cos(beta))
     below = np.clip(depth - np.asarray(y, dtype=float), 0.0, None)
     return 2.0 / 3.0 * c * (depth**1.5 - below**1.5)
+
+
+def chute_diagnostics(y: np.ndarray, dy: float, nu, vx, density: float) -> dict[str, float]:
+    """Depth-integrated quantities of a chute profile (docs/physics.md, "Chute diagnostics").
+
+    ``holdup`` M = rho_p int nu dy [kg/m^2]; ``mean_nu`` the mass-weighted mean
+    int nu^2 dy / int nu dy; ``flow_depth`` h = int nu dy / mean_nu [m], the depth of a
+    uniform layer with that mass and volume fraction; ``mean_velocity`` the mass-weighted
+    int nu v_x dy / int nu dy [m/s]; ``surface_velocity`` v_x at y = h [m/s];
+    ``mass_flux`` rho_p int nu v_x dy [kg/(m s)]; ``kinetic_energy`` (1/2) rho_p int nu v_x^2
+    dy [J/m^2].
+    """
+    mass = float(np.sum(nu) * dy)
+    mean_nu = float(np.sum(nu * nu) * dy / mass)
+    depth = mass / mean_nu
+    return {"holdup": density * mass, "mean_nu": mean_nu, "flow_depth": depth,
+            "mean_velocity": float(np.sum(nu * vx) * dy / mass),
+            "surface_velocity": float(np.interp(depth, y, vx)),
+            "mass_flux": density * float(np.sum(nu * vx) * dy),
+            "kinetic_energy": 0.5 * density * float(np.sum(nu * vx**2) * dy)}

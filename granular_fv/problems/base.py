@@ -62,6 +62,11 @@ class Problem:
         fields, _ = sim.snapshot()
         return {k: float(np.mean(v)) for k, v in fields.items()}
 
+    def callbacks(self) -> list:
+        """Stop criteria of the kind, run after every accepted step (callables
+        ``f(sim) -> status | None``; a ``message`` attribute, when set, explains the stop)."""
+        return []
+
     def direct_solution(self, path):
         """A run that is not a time loop (a direct steady solve), or None."""
         return None

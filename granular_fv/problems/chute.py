@@ -19,9 +19,15 @@ import numpy as np
 from granular_fv.io.snapshots import WALL_FIELDS
 from granular_fv.model.engine import Engine, SweepSettings
 from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX
-from granular_fv.physics.chute import bagnold_velocity, core_volume_fraction, steady_band
+from granular_fv.physics.chute import (
+    bagnold_velocity,
+    chute_diagnostics,
+    core_volume_fraction,
+    steady_band,
+)
 from granular_fv.physics.closures import pressure, pressure_factor
 from granular_fv.problems.base import EngineModel, Problem
+from granular_fv.problems.chute_monitor import ChuteMonitor
 from granular_fv.problems.shear_cell import (
     gravity_vector,
     prescribed_temperature,
@@ -34,26 +40,6 @@ from granular_fv.problems.shear_cell import (
 NU_FLOOR = 1e-12
 #: e-folding length of the initial volume fraction above the layer, in diameters.
 SURFACE_WIDTH_D = 1.0
-
-
-def chute_diagnostics(y: np.ndarray, dy: float, nu, vx, density: float) -> dict[str, float]:
-    """Depth-integrated quantities of a chute profile (docs/physics.md, "Chute diagnostics").
-
-    ``holdup`` M = rho_p int nu dy [kg/m^2]; ``mean_nu`` the mass-weighted mean
-    int nu^2 dy / int nu dy; ``flow_depth`` h = int nu dy / mean_nu [m], the depth of a
-    uniform layer with that mass and volume fraction; ``mean_velocity`` the mass-weighted
-    int nu v_x dy / int nu dy [m/s]; ``surface_velocity`` v_x at y = h [m/s];
-    ``mass_flux`` rho_p int nu v_x dy [kg/(m s)]; ``kinetic_energy`` (1/2) rho_p int nu v_x^2
-    dy [J/m^2].
-    """
-    mass = float(np.sum(nu) * dy)
-    mean_nu = float(np.sum(nu * nu) * dy / mass)
-    depth = mass / mean_nu
-    return {"holdup": density * mass, "mean_nu": mean_nu, "flow_depth": depth,
-            "mean_velocity": float(np.sum(nu * vx) * dy / mass),
-            "surface_velocity": float(np.interp(depth, y, vx)),
-            "mass_flux": density * float(np.sum(nu * vx) * dy),
-            "kinetic_energy": 0.5 * density * float(np.sum(nu * vx**2) * dy)}
 
 
 class ChuteProblem(Problem):
@@ -78,6 +64,12 @@ class ChuteProblem(Problem):
                       prescribed_temperature=prescribed_temperature(case),
                       orientation_diffusivity=case.orientation.diffusivity,
                       density_gradient_flux=case.temperature.density_gradient_flux)
+
+    def callbacks(self) -> list:
+        """The run's own stop criteria: accelerating, decelerating, stopping."""
+        case = self.case
+        return [ChuteMonitor(case.material.nu_c, self.depth, case.gravity.magnitude,
+                             case.gravity.incline_deg)]
 
     def model(self) -> EngineModel:
         return EngineModel(self.engine(), self.case.shear_rate())
@@ -149,6 +141,8 @@ class ChuteProblem(Problem):
         geometry = sim.engine.geometry
         final.update(chute_diagnostics(geometry.y, geometry.dy, fields["nu"], fields["vx"],
                                        self.case.material.density))
+        p = fields["p"]
+        final["lid_pressure_fraction"] = float(p[-1] / p[0])
         final["rate"] = sim.rate
         final["max_mass_correction"] = sim.engine.max_mass_correction
         final["floor_mass_fraction"] = sim.engine.floor_mass / float(np.sum(fields["nu"]))

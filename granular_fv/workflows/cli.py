@@ -45,7 +45,7 @@ def _cmd_run(args) -> int:
                  quiet=args.quiet)
     cut = f" ({result.rejected} cut and retried)" if result.rejected else ""
     print(f"{result.path}: {result.status} at t = {result.time:.6g} s after {result.steps} "
-          f"steps{cut}")
+          f"steps{cut}" + (f": {result.message}" if result.message else ""))
     keys = ("Tstar", "S", "theta", "tau_over_p", "viscosity_star")
     print("  " + "  ".join(f"{k} = {result.final[k]:.6g}" for k in keys if k in result.final))
     return 0

@@ -31,12 +31,14 @@ class RunResult:
     """What a finished run reports."""
 
     path: Path  # the snapshot file
-    status: str  # "end_time", "steady", "wall_time", "max_steps", "steady_solve"
+    status: str  # "end_time", "steady", "wall_time", "max_steps", "steady_solve", or a
+    # problem's own ("accelerating", "decelerating", "stopping" for a chute)
     time: float  # final simulated time [s]
     steps: int  # steps (snapshots for homogeneous transient runs)
     final: dict = field(default_factory=dict)  # scalar diagnostics of the final state
     sweeps: int = 0  # nonlinear sweeps of all steps, accepted and cut (engine cases)
     rejected: int = 0  # steps cut (retried with half the step)
+    message: str = ""  # why a problem's own stop criterion stopped the run
 
 
 def default_output(case: Case) -> Path:
@@ -105,7 +107,8 @@ def simulation_from_case(case: Case, writer: SnapshotWriter | None = None,
     """The Simulation of a case, at its initial state (the problem from the registry)."""
     problem = problem_for(case)
     model = problem.model()
-    sim = Simulation(model, schedule_of(case, model, quiet), problem.field_scales(), writer)
+    sim = Simulation(model, schedule_of(case, model, quiet), problem.field_scales(), writer,
+                     callbacks=problem.callbacks())
     model.set_state(problem.initial_state(model))
     return sim
 
@@ -135,9 +138,10 @@ def _run_locked(case: Case, path: Path, lock: FileLock, restart: bool, quiet: bo
     if direct is not None:
         with SnapshotWriter(path, case.to_json(), problem.grid, walls=problem.wall_fields,
                             extra_attrs=problem.file_attrs, lock=lock) as w:
+            final = {k: float(np.mean(v)) for k, v in direct.items()}
             w.write(0.0, 0, 0.0, direct)
-        return RunResult(path, "steady_solve", 0.0, 0,
-                         {k: float(np.mean(v)) for k, v in direct.items()})
+            w.finish("steady_solve", "", final)
+        return RunResult(path, "steady_solve", 0.0, 0, final)
     sim = simulation_from_case(case, quiet=quiet)
     if restart:
         last = read_last(path)
@@ -166,4 +170,10 @@ def _run_locked(case: Case, path: Path, lock: FileLock, restart: bool, quiet: bo
         if status == "steady" and np.isfinite(sim.steady_residual):
             final["steady_residual"] = sim.steady_residual
             writer.file.attrs["steady_residual"] = sim.steady_residual
-    return RunResult(path, status, sim.time, sim.step, final, sim.sweeps, sim.rejected)
+        message = next((m for m in (getattr(f, "message", "") for f in sim.callbacks) if m),
+                       "")
+        for f in sim.callbacks:
+            final.update(getattr(f, "scalars", {}))
+        writer.finish(status, message, final)
+    return RunResult(path, status, sim.time, sim.step, final, sim.sweeps, sim.rejected,
+                     message)

@@ -1,0 +1,41 @@
+"""Cross-checks of a chute case: its base, its free surface and the room above the layer
+(docs/user_guide.md, "Chute")."""
+
+from __future__ import annotations
+
+from granular_fv.io.values import CaseError
+from granular_fv.io.schema import BOUNDARY_SIDES
+
+
+def check_free_surface(c, name_of) -> None:
+    """A chute has a base below and a free surface on top, with room above the layer.
+
+    ``c`` is the validated case; ``name_of(path, default)`` gives a key's name as the
+    user wrote it (``[walls]`` shorthand or ``[boundaries.*]``)."""
+    src = c.source
+    for side in BOUNDARY_SIDES:
+        b, name = c.boundary(side), name_of(("boundaries", side, "type"),
+                                              f"boundaries.{side}.type")
+        surface = b.type == "free_surface"
+        if surface != (c.kind == "chute" and side == "top"):
+            raise CaseError(f"{src}: key {name} = {b.type!r}: type \"free_surface\" is the top "
+                            f"of a chute and only that; a chute's base is \"no_slip\" or "
+                            f"\"johnson_jackson\"" if surface or c.kind != "chute" else
+                            f"{src}: key {name} = {b.type!r}: the top of a chute must be "
+                            f"\"free_surface\"")
+        if surface and b.temperature != "adiabatic":
+            raise CaseError(f"{src}: key boundaries.top.temperature = {b.temperature!r}: no "
+                            f"energy crosses a free surface, must be \"adiabatic\"")
+    if c.kind != "chute":
+        return
+    if c.boundary("bottom").type == "free_slip":
+        raise CaseError(f"{src}: key boundaries.bottom.type = \"free_slip\": a chute's base "
+                        f"must hold the layer, must be \"no_slip\" or \"johnson_jackson\"")
+    if c.gravity.magnitude <= 0.0:
+        raise CaseError(f"{src}: key gravity.magnitude = {c.gravity.magnitude!r}: a chute "
+                        f"flows under gravity, must be in (0, inf)")
+    depth = c.flow.layer_depth * c.material.diameter
+    if c.grid.height < 1.2 * depth:
+        raise CaseError(f"{src}: key grid.height = {c.grid.height!r}: the free surface needs "
+                        f"room above the layer (flow.layer_depth d = {depth:g} m), must be in "
+                        f"[{1.2 * depth:g}, inf)")
