@@ -225,7 +225,11 @@ def test_key_of_another_kind_rejected(kind, name, value):
 APPLICABLE = [(kind, section, key, default) for kind in schema.CASE_KINDS
               for section, key, default in all_keys()
               if key in EXPECTED_KEYS[kind].get(section, ()) and default is not schema.REQUIRED
-              and (section, key) != ("temperature", "tstar")]
+              and (section, key) != ("temperature", "tstar")
+              # a chute's walls are the shear cell's (tested there); it needs gravity and
+              # room above the layer (tests/test_chute.py), which the defaults do not give
+              and not (kind == "chute" and (section == "boundaries" or (section, key) in (
+                  ("grid", "height"), ("gravity", "magnitude"))))]
 
 
 @pytest.mark.parametrize("kind, section, key, value", APPLICABLE,

@@ -12,7 +12,8 @@ from granular_fv.physics.tensors import unpack_orientation
 
 CASE_FILES = sorted(p for p in CASES.glob("*.toml") if not p.name.startswith("study_"))
 REDUCED = {"homogeneous_shear": ["run.t_end=0.05"],
-           "shear_cell": ["grid.ny=20", "run.t_end=0.05", "run.steady_tol=0"]}
+           "shear_cell": ["grid.ny=20", "run.t_end=0.05", "run.steady_tol=0"],
+           "chute": ["grid.ny=100", "run.t_end=0.05", "run.steady_tol=0"]}
 
 
 def test_cases_are_found():
@@ -22,7 +23,7 @@ def test_cases_are_found():
 
 @pytest.mark.parametrize("path", CASE_FILES, ids=lambda p: p.stem)
 def test_case_runs(tmp_path, path):
-    kind = "homogeneous_shear" if "homogeneous" in path.stem else "shear_cell"
+    kind = next(k for k in ("homogeneous_shear", "chute", "shear_cell") if k in path.stem)
     out = tmp_path / f"{path.stem}.h5"
     args = [x for o in REDUCED[kind] for x in ("--set", o)]
     res = cli("run", path, "-o", out, *args)

@@ -3,7 +3,12 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from granular_fv.io.values import CaseError
+
+#: Widest cell of a chute, in diameters (docs/physics.md, "The free surface of a chute").
+MAX_CELL_D = 0.5
 from granular_fv.io.schema import BOUNDARY_SIDES
 
 
@@ -39,3 +44,10 @@ def check_free_surface(c, name_of) -> None:
         raise CaseError(f"{src}: key grid.height = {c.grid.height!r}: the free surface needs "
                         f"room above the layer (flow.layer_depth d = {depth:g} m), must be in "
                         f"[{1.2 * depth:g}, inf)")
+    cell = c.grid.height / c.grid.ny
+    if cell > MAX_CELL_D * c.material.diameter:
+        raise CaseError(f"{src}: key grid.ny = {c.grid.ny}: cells of {cell:g} m are wider than "
+                        f"{MAX_CELL_D:g} d; the free surface, whose scale height is a fraction "
+                        f"of d, needs grid.height / grid.ny <= {MAX_CELL_D:g} d, must be in "
+                        f"[{int(np.ceil(c.grid.height / (MAX_CELL_D * c.material.diameter)))}, "
+                        f"100000]")

@@ -13,22 +13,60 @@ from granular_fv.numerics.fields import DPDY, NU, TEMP, VELOCITY_ROWS, VX, VY
 from granular_fv.physics import closures
 
 
-def face_shear_stress(engine, q: np.ndarray, it) -> np.ndarray:
-    """tau = -sigma_xy at every face (faces,) as the discrete x-momentum flux."""
-    g = engine.geometry
-    qf, k = it.face, it.viscous
-    dvx = np.empty(g.n + 1)
-    dvy = np.empty(g.n + 1)
-    for arr, row in ((dvx, VX), (dvy, VY)):
+def _face_velocity_gradients(engine, q: np.ndarray, it) -> tuple[np.ndarray, np.ndarray]:
+    """d v_x/dy and d v_y/dy at every face: cell differences, half-cell differences to
+    the wall-face values at the walls."""
+    g, qf = engine.geometry, it.face
+    out = []
+    for row in (VX, VY):
+        arr = np.empty(g.n + 1)
         arr[1:-1] = (q[row, 1:] - q[row, :-1]) / g.dy
         arr[0] = (q[row, 0] - qf[row, 0]) / (0.5 * g.dy)
         arr[-1] = (qf[row, -1] - q[row, -1]) / (0.5 * g.dy)
+        out.append(arr)
+    return out[0], out[1]
+
+
+def face_shear_stress(engine, q: np.ndarray, it) -> np.ndarray:
+    """tau = -sigma_xy at every face (faces,) as the discrete x-momentum flux."""
+    g, k = engine.geometry, it.viscous
+    dvx, dvy = _face_velocity_gradients(engine, q, it)
     tau = k[0, 0] * dvx + k[0, 1] * dvy
     # walls without no-slip: the traction is the wall closure's
     for side, (face, boundary) in enumerate(zip(g.wall_faces, engine.boundaries, strict=True)):
         if boundary.dirichlet(VX) is None:
             tau[face] = it.wall.traction[side]
     return tau
+
+
+def face_normal_stress(engine, q: np.ndarray, it) -> np.ndarray:
+    """sigma_yy (compressive positive) at every face (faces,) as the discrete y-momentum
+    flux: the product of the face means of rho_p f1 and T (model/pressure.py) less the
+    viscous part at interior faces, the wall faces' values of :func:`wall_normal_stress`."""
+    g, k = engine.geometry, it.viscous
+    dvx, dvy = _face_velocity_gradients(engine, q, it)
+    rho_pf = engine.material.density * it.pressure_factor
+    sigma = g.face_average(rho_pf) * g.face_average(q[TEMP]) - (k[1, 0] * dvx + k[1, 1] * dvy)
+    sigma[list(g.wall_faces)] = wall_normal_stress(engine, q, it)
+    return sigma
+
+
+def wall_normal_stress(engine, q: np.ndarray, it) -> np.ndarray:
+    """sigma_yy on the two wall faces (2,): the wall cell's pressure extrapolated with G,
+    less the viscous part through the half cell for velocity components with wall data."""
+    g, qf, k = engine.geometry, it.face, it.viscous
+    pressure = closures.pressure(q[NU], q[TEMP], engine.material)
+    out = np.zeros(2)
+    for side, (face, cell) in enumerate(zip(g.wall_faces, g.wall_cells, strict=True)):
+        boundary = engine.boundaries[side]
+        normal = boundary.normal
+        sigma = pressure[cell] + normal * 0.5 * g.dy * q[DPDY, cell]
+        for kk, col in enumerate(VELOCITY_ROWS):  # components with wall data only
+            if boundary.dirichlet(col) is not None and k[1, kk, face] != 0.0:
+                gradient = normal * (qf[col, face] - q[col, cell]) / (0.5 * g.dy)
+                sigma -= k[1, kk, face] * gradient
+        out[side] = sigma
+    return out
 
 
 def wall_diagnostics(engine, q: np.ndarray, it) -> dict[str, np.ndarray]:
@@ -46,22 +84,14 @@ def wall_diagnostics(engine, q: np.ndarray, it) -> dict[str, np.ndarray]:
     g, m = engine.geometry, engine.material
     qf, k = it.face, it.viscous
     faces, cells = g.wall_faces, g.wall_cells
-    pressure = closures.pressure(q[NU], q[TEMP], m)
     out = {"slip_velocity": np.array([qf[VX, f] - b.wall_velocity
                                       for f, b in zip(faces, engine.boundaries, strict=True)]),
            "shear_stress": face_shear_stress(engine, q, it)[list(faces)],
-           "normal_stress": np.zeros(2),
+           "normal_stress": wall_normal_stress(engine, q, it),
            "temperature": it.wall.face_temperature.copy(),
            "energy_flux": np.zeros(2)}
     for side, (face, cell) in enumerate(zip(faces, cells, strict=True)):
         boundary = engine.boundaries[side]
-        normal = boundary.normal
-        sigma = pressure[cell] + normal * 0.5 * g.dy * q[DPDY, cell]
-        for kk, col in enumerate(VELOCITY_ROWS):  # components with wall data only
-            if boundary.dirichlet(col) is not None and k[1, kk, face] != 0.0:
-                gradient = normal * (qf[col, face] - q[col, cell]) / (0.5 * g.dy)
-                sigma -= k[1, kk, face] * gradient
-        out["normal_stress"][side] = sigma
         if boundary.temperature == "johnson_jackson":
             out["energy_flux"][side] = it.wall.energy(q[:, list(cells)])[side] * g.dy
         elif boundary.temperature == "fixed":

@@ -84,6 +84,7 @@ class SweepSettings:
     assembly: str = "block"  # "block" (BlockFiniteVolumeTerm) or "terms" (FiPy's generic terms)
     upwind_mass: bool = False  # upwind nu in the advective mass flux (dilute regions)
     nu_floor: float = 0.0  # iterates' nu is held >= this (0: off; the vacuum of a chute)
+    nu_vacuum: float = 0.0  # the sweep test ignores nu in cells below this (near-vacuum)
 
 
 class Engine:
@@ -312,6 +313,17 @@ class Engine:
             self.q.setValue(q1)
         return q1
 
+    def _update(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """|q1 - q0| of a sweep, without the nu of near-vacuum cells, below ``nu_vacuum``
+        (or at the floor) in either iterate: next to the floor the linear solve and the
+        floor take turns, and the sweeps would never settle; such cells hold a negligible
+        mass, and the exact-mass step keeps the hold-up."""
+        change = np.abs(q1 - q0)
+        vacuum = max(self.sweep_settings.nu_floor, self.sweep_settings.nu_vacuum)
+        if vacuum > 0.0:
+            change[NU, (q0[NU] <= vacuum) | (q1[NU] <= vacuum)] = 0.0
+        return change
+
     def _restore_total_mass(self, q1: np.ndarray, dt: float, t_new: float) -> None:
         """Set the mean of nu from the exact conservation law (uniform cells).
 
@@ -362,7 +374,7 @@ class Engine:
             q1 = self._apply_floor(self.state)
             if not self._admissible_iterate(q1):  # the step is too large: cut it
                 return False, sweep, residual, np.inf
-            update = float(np.max(np.abs(q1 - q0) / scales[:, None]))
+            update = float(np.max(self._update(q0, q1) / scales[:, None]))
             change = float(np.max(np.abs(q1 - self.q.old.value) / scales[:, None]))
             if update < max(UPDATE_FLOOR, min(self.sweep_settings.tolerance,
                                               CHANGE_FRACTION * change)):
@@ -375,6 +387,11 @@ class Engine:
     def face_shear_stress(self, q: np.ndarray, it: Iterate | None = None) -> np.ndarray:
         """tau at every face, the discrete x-momentum flux (:mod:`~.diagnostics`)."""
         return diagnostics.face_shear_stress(self, q, self.assemble(q, 0.0) if it is None else it)
+
+    def face_normal_stress(self, q: np.ndarray, it: Iterate | None = None) -> np.ndarray:
+        """sigma_yy at every face, the discrete y-momentum flux (:mod:`~.diagnostics`)."""
+        return diagnostics.face_normal_stress(self, q, self.assemble(q, 0.0) if it is None
+                                              else it)
 
     def wall_diagnostics(self, q: np.ndarray, it: Iterate | None = None) -> dict:
         """Wall quantities (:func:`~granular_fv.model.diagnostics.wall_diagnostics`)."""

@@ -15,14 +15,16 @@ ISOTROPIC_ALIGNMENT = 1e-10
 
 
 def derived_fields(nu, temperature, a_components, velocity_gradient, material: Material,
-                   shear_rate: float, shear_stress=None) -> dict[str, np.ndarray]:
+                   shear_rate: float, shear_stress=None,
+                   normal_stress=None) -> dict[str, np.ndarray]:
     """Derived quantities at every point.
 
     ``nu`` and ``temperature`` [m^2/s^2] have shape (...); ``a_components``
     (..., 5); ``velocity_gradient`` L (..., 3, 3) [1/s]; ``shear_rate`` is the
     imposed or nominal gamma_dot [1/s] used for the dimensionless outputs;
     ``shear_stress``, when given, is the tau [Pa] to report (a finite-volume
-    solution's, from its discrete momentum fluxes) instead of -sigma_xy of L.
+    solution's, from its discrete momentum fluxes) instead of -sigma_xy of L;
+    ``normal_stress`` likewise the sigma_yy [Pa] to report.
     """
     m = material
     nu = np.asarray(nu, dtype=float)
@@ -42,7 +44,8 @@ def derived_fields(nu, temperature, a_components, velocity_gradient, material: M
         "theta": theta,
         "p": p,
         "tau": tau,
-        "sigma_yy": sigma[..., 1, 1],
+        "sigma_yy": sigma[..., 1, 1] if normal_stress is None else np.asarray(normal_stress,
+                                                                             dtype=float),
         "production": stress_working(sigma, d),
         "dissipation": closures.collisional_dissipation(nu, temperature, m),
         "Tstar": temperature / (m.diameter * shear_rate) ** 2,

@@ -111,9 +111,11 @@ class EngineModel:
         e = self.engine
         it = e.assemble(q, t)
         out = {name: q[k] for k, name in enumerate(ENGINE_FIELDS)}
-        tau_faces = e.face_shear_stress(q, it)  # the discrete x-momentum fluxes
+        # tau and sigma_yy: the means of the discrete momentum fluxes on the cell's faces
+        tau_f, sigma_f = e.face_shear_stress(q, it), e.face_normal_stress(q, it)
         out.update(derived_fields(q[NU], q[TEMP], q[A_ROWS].T, it.grad, e.material,
-                                  self.shear_rate, 0.5 * (tau_faces[:-1] + tau_faces[1:])))
+                                  self.shear_rate, 0.5 * (tau_f[:-1] + tau_f[1:]),
+                                  0.5 * (sigma_f[:-1] + sigma_f[1:])))
         out["dissipation"] = e.energy_closure.dissipation(  # the engine's Gamma
             it.cell_closures, q[NU], q[A_ROWS], e.material.aspect_ratio, e.material.nu_c)
         negative = out["production"] < 0

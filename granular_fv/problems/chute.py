@@ -38,8 +38,18 @@ from granular_fv.problems.shear_cell import (
 #: Smallest volume fraction of an iterate: the lid's cells are a near vacuum, where a Newton
 #: update can overshoot below zero (docs/physics.md, "The free surface").
 NU_FLOOR = 1e-12
+#: Cells below this volume fraction are a near vacuum: the sweeps' convergence test leaves
+#: out their nu (docs/physics.md, "The free surface of a chute").
+NU_VACUUM = 1e-4
 #: e-folding length of the initial volume fraction above the layer, in diameters.
 SURFACE_WIDTH_D = 1.0
+
+
+#: The final scalars a chute run adds to the fields' means and the walls' quantities
+#: (docs/user_guide.md, "Chute runs").
+FINAL_SCALARS = ("holdup", "mean_nu", "flow_depth", "mean_velocity", "surface_velocity",
+                 "mass_flux", "kinetic_energy", "lid_pressure_fraction", "floor_mass_fraction",
+                 "max_mass_correction", "acceleration", "growth_rate")
 
 
 class ChuteProblem(Problem):
@@ -60,7 +70,7 @@ class ChuteProblem(Problem):
                       gravity_vector(case),
                       SweepSettings(case.solver.sweep_tol, case.solver.max_sweeps,
                                     assembly=case.solver.assembly, upwind_mass=True,
-                                    nu_floor=NU_FLOOR),
+                                    nu_floor=NU_FLOOR, nu_vacuum=NU_VACUUM),
                       prescribed_temperature=prescribed_temperature(case),
                       orientation_diffusivity=case.orientation.diffusivity,
                       density_gradient_flux=case.temperature.density_gradient_flux)
@@ -141,8 +151,8 @@ class ChuteProblem(Problem):
         geometry = sim.engine.geometry
         final.update(chute_diagnostics(geometry.y, geometry.dy, fields["nu"], fields["vx"],
                                        self.case.material.density))
-        p = fields["p"]
-        final["lid_pressure_fraction"] = float(p[-1] / p[0])
+        lid, base = walls["normal_stress"][1], walls["normal_stress"][0]
+        final["lid_pressure_fraction"] = float(lid / base)  # sigma_yy on lid / on base
         final["rate"] = sim.rate
         final["max_mass_correction"] = sim.engine.max_mass_correction
         final["floor_mass_fraction"] = sim.engine.floor_mass / float(np.sum(fields["nu"]))

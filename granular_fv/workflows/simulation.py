@@ -56,8 +56,8 @@ log = logging.getLogger(__name__)
 STEADY_RESIDUAL_FACTOR = 100.0
 STEADY_RESIDUAL_FLOOR = 1e-6
 #: Watchdog: a run whose accepted steps stay below this fraction of the time scale for
-#: COLLAPSE_STEPS steps in a row has stalled (it would take ~1e9 steps per time scale).
-COLLAPSE_FRACTION = 1e-9
+#: COLLAPSE_STEPS steps in a row has stalled (it would take ~1e6 steps per time scale).
+COLLAPSE_FRACTION = 1e-6
 COLLAPSE_STEPS = 100
 #: Step growth after a step that converged within the given number of sweeps.
 GROWTH = ((5, 4.0), (8, 2.5), (10, 1.5))

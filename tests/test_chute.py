@@ -1,0 +1,203 @@
+"""The chute case kind: hold-up, hydrostatic stresses, run statuses, diagnostics.
+
+Reference values are independent of the engine: the depth integrals of a step
+profile by hand, the weight of the layer above each cell (the discrete
+integral of nu), and synthetic velocity histories for the run monitor.
+"""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from granular_fv.io.case import load_case
+from granular_fv.io.report import info_text
+from granular_fv.physics.chute import chute_diagnostics
+from granular_fv.problems.chute_monitor import JAM_MARGIN, WINDOW, ChuteMonitor
+from granular_fv.workflows.run import run
+from tests.helpers import CASES
+
+CHUTE = CASES / "chute.toml"
+#: A coarser chute than the bundled one (100 cells): the same physics in a few seconds.
+COARSE = {"grid.ny": 100, "output.progress": 0.0}
+
+
+def run_chute(tmp_path, name, **overrides):
+    case = load_case(CHUTE, {**COARSE, **overrides})
+    return case, run(case, tmp_path / f"{name}.h5", quiet=True)
+
+
+@pytest.fixture(scope="module")
+def steady_chute(tmp_path_factory):
+    """The 12 degree chute run to steady state on 100 cells."""
+    return run_chute(tmp_path_factory.mktemp("chute"), "steady")
+
+
+# -- diagnostics by hand ---------------------------------------------------------
+
+
+def test_diagnostics_of_a_uniform_layer():
+    """A layer nu0 over depth h, empty above: hold-up rho nu0 h, mean nu nu0, flow depth h,
+    the velocity averages and the mass flux of the linear profile v = a y."""
+    n, height, h, nu0, a, rho = 1000, 2.0, 1.2, 0.4, 3.0, 2500.0
+    dy = height / n
+    y = (np.arange(n) + 0.5) * dy
+    nu = np.where(y < h, nu0, 0.0)
+    out = chute_diagnostics(y, dy, nu, a * y, rho)
+    assert out["holdup"] == pytest.approx(rho * nu0 * h, rel=1e-12)
+    assert out["mean_nu"] == pytest.approx(nu0, rel=1e-12)
+    assert out["flow_depth"] == pytest.approx(h, rel=1e-12)
+    assert out["mean_velocity"] == pytest.approx(a * h / 2, rel=1e-12)
+    assert out["mass_flux"] == pytest.approx(rho * nu0 * a * h**2 / 2, rel=1e-12)
+    assert out["kinetic_energy"] == pytest.approx(0.5 * rho * nu0 * a**2 * h**3 / 3, rel=1e-6)
+    assert out["surface_velocity"] == pytest.approx(a * h, rel=1e-12)
+
+
+# -- the run monitor on synthetic histories -------------------------------------------
+
+
+class _Sim:
+    """Just what the monitor reads: the time and a state (nu, vx uniform)."""
+
+    def __init__(self):
+        self.time = 0.0
+        self.model = self
+        self.state = np.zeros((10, 4))
+
+    def at(self, t, u, nu=0.5):
+        self.time = t
+        self.state[0], self.state[1] = nu, u
+        return self
+
+
+def _monitor(depth=0.03, g=9.81, beta=12.0):
+    return ChuteMonitor(0.67, depth, g, beta), WINDOW * np.sqrt(depth / g)
+
+
+def test_monitor_reports_a_steady_acceleration_and_its_rate():
+    monitor, window = _monitor()
+    sim, a = _Sim(), 0.3
+    times = np.linspace(0.0, 1.5 * window, 60)
+    first, status = next((i, s) for i, t in enumerate(times)
+                         if (s := monitor(sim.at(t, 1.0 + a * t))))
+    assert status == "accelerating"
+    assert times[first] >= window  # not before a whole window of history
+    assert monitor.scalars["acceleration"] == pytest.approx(a, rel=1e-9)
+    assert monitor.scalars["growth_rate"] == pytest.approx(a / (1.0 + a * times[first]),
+                                                           rel=1e-9)
+    assert "accelerating" in monitor.message and "m/s^2" in monitor.message
+
+
+def test_monitor_leaves_an_approach_to_steady_flow_alone():
+    """U = U_s (1 - exp(-t/t0)) rises at every step but levels off: no status."""
+    monitor, window = _monitor()
+    sim = _Sim()
+    for t in np.linspace(0.0, 10 * window, 400):
+        assert monitor(sim.at(t, 2.0 * (1.0 - np.exp(-t / (0.2 * window))))) is None
+
+
+def test_monitor_reports_a_jamming_layer_as_stopping():
+    monitor, _ = _monitor()
+    sim = _Sim()
+    assert monitor(sim.at(0.0, 2.0, nu=0.6)) is None
+    assert monitor(sim.at(0.1, 1.9, nu=0.67 - 2 * JAM_MARGIN)) is None
+    assert monitor(sim.at(0.2, 1.8, nu=0.67 - 0.5 * JAM_MARGIN)) == "stopping"
+    assert "stopping" in monitor.message and "nu_c = 0.67" in monitor.message
+
+
+def test_monitor_reports_a_persistent_deceleration():
+    monitor, window = _monitor(depth=0.01)
+    assert window < 2.0
+    sim = _Sim()
+    statuses = [monitor(sim.at(t, 5.0 - 2.0 * t)) for t in np.linspace(0.0, 2.4, 100)]
+    assert "decelerating" in statuses
+    assert monitor.scalars["acceleration"] == pytest.approx(-2.0, rel=1e-9)
+
+
+# -- runs ------------------------------------------------------------------------------
+
+
+def test_holdup_is_conserved_through_start_up_and_steady_flow(steady_chute):
+    case, result = steady_chute
+    assert result.status == "steady"
+    with h5py.File(result.path, "r") as f:
+        mass = f["fields/nu"][:].sum(axis=1)
+    assert len(mass) > 10
+    assert np.max(np.abs(mass / mass[0] - 1.0)) < 1e-12
+    expected = case.material.density * case.flow.nu * case.flow.layer_depth \
+        * case.material.diameter
+    assert result.final["holdup"] == pytest.approx(expected, rel=1e-3)  # the start's tail
+
+
+def test_written_stresses_are_the_weight_above_each_cell(steady_chute):
+    """tau = rho_p g sin(beta) int_y^H nu dy' and sigma_yy = sigma_lid + rho_p g cos(beta)
+    int_y^H nu dy' in every cell at steady state, the base and surface cells included."""
+    case, result = steady_chute
+    beta, g, rho = np.radians(case.gravity.incline_deg), case.gravity.magnitude, \
+        case.material.density
+    with h5py.File(result.path, "r") as f:
+        y = f["grid/y"][:]
+        nu, tau, syy = (f[f"fields/{k}"][-1] for k in ("nu", "tau", "sigma_yy"))
+        base, lid = f["walls/normal_stress"][-1]  # (bottom, top)
+    dy = y[1] - y[0]
+    above = (np.cumsum(nu[::-1])[::-1] - 0.5 * nu) * dy
+    weight = rho * g * above
+    assert np.max(np.abs(tau - np.sin(beta) * weight)) < 1e-6 * tau[0]
+    assert np.max(np.abs(syy - lid - np.cos(beta) * weight)) < 1e-6 * syy[0]
+    assert result.final["lid_pressure_fraction"] == pytest.approx(lid / base, rel=1e-12)
+    assert result.final["lid_pressure_fraction"] < 0.02
+
+
+def test_status_and_final_scalars_are_in_the_file_and_in_info(steady_chute):
+    _, result = steady_chute
+    with h5py.File(result.path, "r") as f:
+        assert f.attrs["status"] == "steady"
+        assert f["final"].attrs["mean_velocity"] == pytest.approx(
+            result.final["mean_velocity"], rel=1e-12)
+    text = info_text(result.path)
+    assert "status: steady" in text
+    assert "flow_depth" in text and "mass_flux" in text
+
+
+@pytest.mark.parametrize("beta, status", [(9.0, "stopping"), (14.0, "accelerating")])
+def test_angles_outside_the_band_stop_early_with_their_status(tmp_path, beta, status):
+    # on the bundled 200 cells: the accelerating layer's thin surface needs them to be quick
+    case, result = run_chute(tmp_path, f"beta{beta:g}", **{"gravity.incline_deg": beta,
+                                                            "grid.ny": 200})
+    assert result.status == status
+    assert result.time < 1e-2 * case.run.t_end
+    assert status in result.message
+    with h5py.File(result.path, "r") as f:
+        assert f.attrs["status"] == status
+        assert f.attrs["status_message"] == result.message
+    if status == "accelerating":
+        assert result.final["acceleration"] > 0.0
+
+
+def test_final_scalars_are_the_documented_ones(steady_chute):
+    from granular_fv.problems.chute import FINAL_SCALARS
+
+    _, result = steady_chute
+    monitor_only = {"acceleration", "growth_rate"}  # set when the monitor stops a run
+    assert set(FINAL_SCALARS) - monitor_only <= set(result.final)
+    # the floor adds volume fraction in the near-vacuum and the exact-mass step takes it back
+    # from the whole layer: the correction is at least the added share of one step
+    assert 0.0 <= result.final["floor_mass_fraction"] < 1.0
+    assert np.isfinite(result.final["max_mass_correction"])
+
+
+@pytest.mark.parametrize("override, words", [
+    ({"grid.ny": 20}, "grid.ny = 20: cells of 0.00225 m are wider than 0.5 d"),
+    ({"grid.height": 0.03}, "grid.height = 0.03: the free surface needs room"),
+    ({"boundaries.top.type": "no_slip"}, "the top of a chute must be \"free_surface\""),
+    ({"boundaries.bottom.type": "free_slip"}, "a chute's base must hold the layer"),
+    ({"gravity.magnitude": 0.0}, "a chute flows under gravity"),
+])
+def test_chute_case_checks(override, words):
+    from granular_fv.io.case import CaseError
+
+    with pytest.raises(CaseError, match=None) as err:
+        load_case(CHUTE, override)
+    assert words in str(err.value)
+    assert "chute.toml" in str(err.value)
