@@ -176,7 +176,8 @@ def test_wrong_type_of_a_key_with_choices_lists_them():
     rejected("run", HOMOGENEOUS, "--set", "run.method=-1.0",
              has=("key run.method = -1.0", "must be one of 'transient', 'steady', got a number"))
     rejected("run", CELL, "--set", "walls.velocity=[1]",
-             has=("one of 'no_slip', 'free_slip', 'johnson_jackson', got a list",))
+             has=("one of 'no_slip', 'free_slip', 'johnson_jackson', 'free_surface', got a "
+                  "list",))
 
 
 def test_long_values_and_names_are_shortened(tmp_path):
