@@ -21,7 +21,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from helpers import CASES, cli_inprocess
+from helpers import CASES, children, cli_inprocess, still_running
 
 from granular_fv.errors import InputError
 from granular_fv.io.case import load_case
@@ -307,32 +307,6 @@ def start_study(study, out, workers):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def children(pid: int) -> list[int]:
-    """Processes whose parent is ``pid`` (from /proc)."""
-    out = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            text = stat.read_text()
-        except OSError:
-            continue
-        if int(text[text.rindex(")") + 2:].split()[1]) == pid:
-            out.append(int(stat.parent.name))
-    return out
-
-
-def ended(pid: int) -> bool:
-    """The process is gone (or a zombie that only waits to be reaped)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    try:
-        text = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return True
-    return text[text.rindex(")") + 2:].split()[0] in "ZX"
-
-
 def test_second_study_on_a_directory_is_refused(tmp_path):
     study = write_study(tmp_path / "s.toml", [0.3, 0.4], wall=6.0)
     out = tmp_path / "out"
@@ -364,7 +338,4 @@ def test_killed_study_leaves_no_worker_behind(tmp_path):
     finally:
         os.kill(coordinator.pid, signal.SIGKILL)
         finish(coordinator)
-    deadline = time.monotonic() + 15
-    while time.monotonic() < deadline and not all(ended(p) for p in workers):
-        time.sleep(0.1)
-    assert all(ended(p) for p in workers), [p for p in workers if not ended(p)]
+    assert not still_running(workers, timeout=15)

@@ -15,20 +15,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import CASES, cli
+from helpers import CASES, HOMOGENEOUS, cli, write_study
 
 from granular_fv.io.case import CaseError, load_case
 from granular_fv.workflows.run import run
 from granular_fv.workflows.study import execute, load_study, parse_study, read_table, run_study
 
-BASE = CASES / "homogeneous_shear.toml"
-
-
-def write_study(path: Path, vary: str, set_: str = '"run.method" = "steady"', study: str = "",
-                progress: float = 0):
-    path.write_text(f'[study]\nbase = "{BASE}"\nprogress = {progress}\n{study}\n[set]\n{set_}\n'
-                    f"[vary]\n{vary}\n")
-    return path
+BASE = HOMOGENEOUS
 
 
 STEADY_VARY = ('"material.aspect_ratio" = [-0.4, 0.3, 0.6]\n'
