@@ -118,10 +118,13 @@ class EngineModel:
                                   0.5 * (sigma_f[:-1] + sigma_f[1:])))
         out["dissipation"] = e.energy_closure.dissipation(  # the engine's Gamma
             it.cell_closures, q[NU], q[A_ROWS], e.material.aspect_ratio, e.material.nu_c)
-        negative = out["production"] < 0
-        if np.any(negative):  # possible for alpha > 1/2 in extension-dominated flow
+        # the viscous part of -sigma:D, without the work -p tr D of a dilating or compacting
+        # layer (a chute's start-up): negative only for alpha > 1/2 in extension-dominated flow
+        viscous = out["production"] + out["p"] * np.trace(it.grad, axis1=-2, axis2=-1)
+        negative = viscous < -1e-9 * np.max(np.abs(out["production"]))
+        if np.any(negative):
             y = e.geometry.y[negative]
-            log.warning("t = %.6g s: stress working -sigma:D < 0 in %d cells (y = %.4g .. "
+            log.warning("t = %.6g s: viscous stress working < 0 in %d cells (y = %.4g .. "
                         "%.4g m), min %.3g W/m^3", t, int(negative.sum()), y.min(), y.max(),
-                        float(out["production"].min()))
+                        float(viscous.min()))
         return out, e.wall_diagnostics(q, it)
