@@ -21,7 +21,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from helpers import CASES, cli_inprocess
+from helpers import CASES, ROOT, cli_inprocess
 
 from granular_fv.errors import InputError
 from granular_fv.io.case import load_case
@@ -272,6 +272,102 @@ def test_full_disk_is_refused_before_the_run(tmp_path, monkeypatch):
     assert f"{tmp_path}: only 0.00 MiB free on its disk" in res.stderr
     assert "disk full" in res.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def refused(*args, has=()):
+    """``granular-fv ARGS`` in this process: exit code 2 and one line holding ``has``."""
+    res = cli_inprocess(*args)
+    assert res.returncode == 2, res.stderr
+    assert len(res.stderr.splitlines()) == 1 and "Traceback" not in res.stderr, res.stderr
+    for text in has:
+        assert text in res.stderr, res.stderr
+    return res
+
+
+def steady_file(directory: Path) -> Path:
+    out = directory / "hs.h5"
+    run(load_case(HS, {"run.method": "steady"}), out, overwrite=True)
+    return out
+
+
+def study_file(directory: Path) -> Path:
+    path = directory / "s.toml"
+    path.write_text(f'[study]\nbase = "{HS}"\n[set]\n"run.method" = "steady"\n[vary]\n'
+                    f'"flow.nu" = [0.3]\n')
+    return path
+
+
+def output_commands(tmp_path, out):
+    """Each command that writes, with ``out`` as its -o."""
+    return {"run": ("run", CELL, "-o", out, "-q"),
+            "run --overwrite": ("run", CELL, "-o", out, "-q", "--overwrite"),
+            "plot": ("plot", steady_file(tmp_path), "-o", out),
+            "fit": ("fit", ROOT / "tests" / "data" / "dem_rods_shear.csv", "-o", out,
+                    "--no-plots"),
+            "study": ("study", study_file(tmp_path), "-o", out, "-q", "--workers", "1")}
+
+
+def test_output_file_that_is_a_directory_is_refused_before_the_run(tmp_path):
+    """`run -o DIR --overwrite` ended in a traceback (OSError: ... Is a directory) from the
+    snapshot writer; without --overwrite it said "output file exists"."""
+    out = tmp_path / "d"
+    out.mkdir()
+    commands = output_commands(tmp_path, out)
+    for name in ("run", "run --overwrite", "plot"):
+        refused(*commands[name], has=(f"{out}: is a directory",))
+    refused("run", CELL, "--restart", out, "-q", has=(f"{out}: is a directory",))
+    assert list(out.iterdir()) == []
+    (tmp_path / "f").write_text("x")
+    for name in ("fit", "study"):
+        refused(*output_commands(tmp_path, tmp_path / "f")[name], has=(f"{tmp_path / 'f'}: "
+                                                                       f"is a file",))
+    assert (tmp_path / "f").read_text() == "x"
+
+
+def test_output_that_is_a_symlink_loop_is_refused(tmp_path):
+    loop = tmp_path / "loop"
+    os.symlink(loop, loop)
+    for args in output_commands(tmp_path, loop).values():
+        refused(*args, has=(f"{loop}: cannot be used as an output", "symbolic links"))
+
+
+def test_missing_output_directories_are_created(tmp_path):
+    new = tmp_path / "new"
+    commands = {**output_commands(tmp_path, new / "plot" / "fig.png"),
+                "run": ("run", HS, "-o", new / "run" / "out.h5", "--set", 'run.method="steady"')}
+    for name in ("fit", "study"):
+        commands[name] = output_commands(tmp_path, new / name / "out")[name]
+    for name in ("run", "plot", "fit", "study"):
+        res = cli_inprocess(*commands[name])
+        assert res.returncode == 0, (name, res.stderr)
+    assert (new / "run" / "out.h5").is_file() and (new / "plot" / "fig.png").is_file()
+    assert (new / "fit" / "out" / "parameters.json").is_file()
+    assert (new / "study" / "out" / "results.csv").is_file()
+
+
+def test_output_directory_without_write_permission_for_every_command(tmp_path, monkeypatch):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    commands = output_commands(tmp_path, ro / "out")
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: (real(p, mode) and Path(p) != ro)
+                        if mode & os.W_OK else real(p, mode))
+    for args in commands.values():
+        refused(*args, has=(f"{ro}", "is not writable"))
+    assert list(ro.iterdir()) == []
+
+
+def test_any_os_error_of_a_command_is_one_line_and_exit_2(tmp_path, monkeypatch):
+    """The general place: an OSError a check did not foresee (here from writing the
+    figure) ends in exit code 2 naming the file, not in a traceback."""
+    import matplotlib.figure
+
+    def denied(self, name, **kwargs):
+        raise PermissionError(13, "Permission denied", str(name))
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", denied)
+    out = tmp_path / "fig.png"
+    refused("plot", steady_file(tmp_path), "-o", out, has=(f"{out}: Permission denied",))
 
 
 def test_write_failure_during_a_run_is_reported(tmp_path, monkeypatch):

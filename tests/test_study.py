@@ -142,17 +142,18 @@ def test_failed_and_invalid_points_are_recorded(tmp_path):
     path = write_study(tmp_path / "s.toml", '"flow.nu" = [0.2, 0.3, 0.7, 0.4]\n',
                        study='invalid = "record"')
     study = load_study(path)
-    # point 1 cannot write its snapshot file: a directory is in the way
+    # point 1 cannot write its snapshot file: a directory is in the way (refused before
+    # its run, as the output of a run is)
     blocker = tmp_path / "out" / "points" / f"{study.points[1].name}.h5"
     blocker.mkdir(parents=True)
     result = execute(study, tmp_path / "out", workers=2)
     table = result.table
-    assert list(table["status"]) == ["steady_solve", "failed", "invalid", "steady_solve"]
+    assert list(table["status"]) == ["steady_solve", "invalid", "invalid", "steady_solve"]
     assert "flow.nu = 0.7" in table.loc[2, "error"] and "nu_c" in table.loc[2, "error"]
-    assert table.loc[1, "error"] != "" and table.loc[1, "file"] == ""
+    assert f"{blocker}: is a directory" in table.loc[1, "error"] and table.loc[1, "file"] == ""
     assert np.isnan(table.loc[1, "S"]) and np.isfinite(table.loc[3, "S"])
     record = json.loads((blocker.parent / f"{study.points[1].name}.json").read_text())
-    assert record["status"] == "failed" and record["error"] == table.loc[1, "error"]
+    assert record["status"] == "invalid" and record["error"] == table.loc[1, "error"]
     # failed points are kept on a re-run, and retried when asked
     assert execute(study, tmp_path / "out", workers=1).ran == []
     blocker.rmdir()

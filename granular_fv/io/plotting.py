@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from granular_fv.errors import InputError  # noqa: E402
+from granular_fv.io.outputs import output_file  # noqa: E402
 from granular_fv.io.snapshots import open_snapshots  # noqa: E402
 
 HISTORY_0D = (("Tstar", "T / (d γ̇)²"), ("S", "S"), ("theta", "θ [deg]"),
@@ -25,7 +26,7 @@ def plot_file(path, output=None) -> Path:
     ds = open_snapshots(path)  # a damaged file raises SnapshotFileError (exit 2)
     if ds.sizes["time"] == 0:
         raise InputError(f"{path}: holds no snapshot yet (a run is writing it); plot it later")
-    out = Path(output) if output else Path(path).with_suffix(".png")
+    out = output_file(Path(output) if output else Path(path).with_suffix(".png"), ".png")
     if "y" in ds.dims:
         fig = _profiles(ds)
     else:

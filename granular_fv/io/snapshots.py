@@ -122,7 +122,7 @@ class SnapshotWriter:
             self.file.swmr_mode = True
         except (OSError, RuntimeError) as err:  # a directory in the way, ...
             self._drop()
-            raise OSError(f"{self.path}: cannot write it ({_one_line(err)})") from None
+            raise InputError(f"{self.path}: cannot write it ({_one_line(err)})") from None
         self.count = int(self.file["time"].shape[0])
 
     def _create(self, case_json, grid):

@@ -204,6 +204,12 @@ def _one_line(message) -> str:
     return " ".join(line.strip() for line in str(message).splitlines() if line.strip())
 
 
+def _os_error(err: OSError) -> str:
+    """An OSError in one line, naming its files: ``PATH: Is a directory``."""
+    names = " -> ".join(str(n) for n in (err.filename, err.filename2) if n is not None)
+    return f"{names}: {err.strerror or err}" if names else _one_line(err)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -225,6 +231,9 @@ def main(argv=None) -> int:
         except (OSError, ValueError):  # stdout is no file (captured)
             pass
         return 0
+    except OSError as err:  # a file that cannot be read or written: input, not a crash
+        print(f"granular-fv: error: {_os_error(err)}", file=sys.stderr)
+        return EXIT_INPUT
 
 
 if __name__ == "__main__":

@@ -58,10 +58,10 @@ The pieces, each importing only those before it:
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 from granular_fv.errors import InputError
+from granular_fv.io.outputs import output_directory
 from granular_fv.io.values import show
 from granular_fv.physics.orientation import (
     alignment_parameter_form,
@@ -147,13 +147,7 @@ def _check_options(args) -> None:
     if not [c for c in per.split(",") if c.strip()]:
         raise InputError(f"--per {show(per)}: expected column names, comma separated (e.g. "
                          f"r_g or r_g,nu)")
-    out = _output(args)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"-o {out}: is a file; the fit writes a directory")
-    there = next(p for p in (out.absolute(), *out.absolute().parents) if p.exists())
-    if not there.is_dir() or not os.access(there, os.W_OK | os.X_OK):
-        raise InputError(f"-o {out}: cannot create or write the directory ({there} is "
-                         f"{'not writable' if there.is_dir() else 'a file'})")
+    out = output_directory(_output(args), create=False)
     if out.is_dir() and any(out.iterdir()) and not _is_fit_output(out):
         raise InputError(f"-o {out}: an existing directory that is not the output of "
                          f"granular-fv fit (no parameters.json of a fit); give a new or empty "
@@ -195,8 +189,7 @@ def main(args) -> int:
     loo = getattr(args, "loo", None)
     if loo or (loo is None and len(data) <= LOO_AUTO_ROWS):
         result.leave_one_out = leave_one_out(data, **options)
-    out = _output(args)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_directory(_output(args))
     (out / "parameters.json").write_text(json.dumps(result.to_dict(), indent=1))
     (out / "parameters.toml").write_text(parameters_toml(result, str(args.data)))
     result.rows.to_csv(out / "rows.csv", index=False)

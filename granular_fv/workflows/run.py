@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import logging
-import os
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -13,6 +11,7 @@ import numpy as np
 from granular_fv.errors import DivergenceError, InputError
 from granular_fv.io.case import Case, CaseError, case_from_json
 from granular_fv.io.locks import FileLock, lock_path
+from granular_fv.io.outputs import output_file
 from granular_fv.io.progress import note
 from granular_fv.io.snapshots import SnapshotFileError, SnapshotWriter, read_last
 from granular_fv.problems import problem_for
@@ -22,8 +21,6 @@ log = logging.getLogger(__name__)
 
 #: Sections that may differ between a run and its restart.
 RESTART_FREE_SECTIONS = ("run", "output")
-#: Free space a run needs on the disk of its output directory before it starts [bytes].
-MIN_FREE_BYTES = 4 * 2**20
 
 
 @dataclass
@@ -44,26 +41,9 @@ def default_output(case: Case) -> Path:
 
 
 def output_path(case: Case, output) -> Path:
-    """The snapshot file of a run, its directory created; InputError when the directory
-    cannot hold it (not a directory, cannot be created or written, disk full)."""
-    path = Path(output) if output is not None else default_output(case)
-    parent = path.parent
-    existing = next(p for p in (parent, *parent.parents) if p.exists() or p == Path(p.anchor))
-    if not existing.is_dir():
-        raise InputError(f"{path}: cannot create the output directory: {existing} is not a "
-                         f"directory")
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise InputError(f"{parent}: cannot create the output directory "
-                         f"({err.strerror or err})") from None
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(f"{parent}: the output directory is not writable")
-    free = shutil.disk_usage(parent).free
-    if free < MIN_FREE_BYTES:
-        raise InputError(f"{parent}: only {free / 2**20:.2f} MiB free on its disk; a run needs "
-                         f"at least {MIN_FREE_BYTES / 2**20:.0f} MiB (disk full?)")
-    return path
+    """The snapshot file of a run, its directory created; InputError when it cannot be
+    written there (:func:`granular_fv.io.outputs.output_file`)."""
+    return output_file(Path(output) if output is not None else default_output(case))
 
 
 def prepare_output(case: Case, output, overwrite: bool, restart: bool) -> Path:

@@ -37,6 +37,7 @@ import pandas as pd
 from granular_fv.errors import DivergenceError, InputError
 from granular_fv.io.case import CaseError, case_from_json
 from granular_fv.io.locks import FileLock
+from granular_fv.io.outputs import output_directory
 from granular_fv.workflows.study_files import FAILED_STATUSES, Point, Study, load_study
 from granular_fv.workflows.study_table import build_table, write_table
 
@@ -242,8 +243,8 @@ def execute(study, output_dir, workers: int | None = None, scheduler: str | None
     must see ``output_dir`` at the same path.
     """
     study = load_study(study)
-    directory = Path(output_dir)
-    (directory / "points").mkdir(parents=True, exist_ok=True)
+    directory = output_directory(output_dir)
+    (directory / "points").mkdir(exist_ok=True)
     with FileLock(directory / STUDY_LOCK, directory, what="study"):  # one study per directory
         return _execute(study, directory, workers, scheduler, progress, retry_failed)
 
