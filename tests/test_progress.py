@@ -44,3 +44,19 @@ def test_theta_of_an_isotropic_state_is_undefined(tmp_path):
     assert "isotropic" in ds["theta"].attrs["long_name"]
     res = cli_inprocess("info", out)
     assert res.returncode == 0 and "undefined (isotropic)" in res.stdout
+
+
+def test_run_summary_says_theta_is_undefined_when_isotropic(tmp_path):
+    """The summary line of `run` printed "theta = nan" for an isotropic final state; it
+    reads as `info` does (phi = 0: A stays isotropic), and a defined theta as a number."""
+    from helpers import CASES, cli_inprocess
+
+    for name, extra in (("homogeneous_shear", ()), ("shear_cell", ("--set", "grid.ny=20"))):
+        res = cli_inprocess("run", CASES / f"{name}.toml", "-o", tmp_path / f"{name}.h5", "-q",
+                            "--set", "orientation.phi=0.0", *extra)
+        assert res.returncode == 0, res.stderr
+        summary = res.stdout.splitlines()[-1]
+        assert "theta = undefined (isotropic)" in summary and "nan" not in summary, summary
+    res = cli_inprocess("run", CASES / "homogeneous_shear.toml", "-o", tmp_path / "hs.h5", "-q",
+                        "--set", 'run.method="steady"')
+    assert "theta = 11.0592" in res.stdout, res.stdout

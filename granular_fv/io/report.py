@@ -11,6 +11,21 @@ from granular_fv.io.snapshots import open_snapshots
 
 SUMMARY_FIELDS = ("nu", "vx", "T", "Tstar", "S", "theta", "p", "tau", "tau_over_p",
                   "viscosity_star")
+#: How theta reads where A is isotropic (NaN in the files: S below
+#: granular_fv.physics.derived.ISOTROPIC_ALIGNMENT, the director is undefined).
+UNDEFINED_THETA = "undefined (isotropic)"
+
+
+def undefined_value(name: str, values) -> str | None:
+    """:data:`UNDEFINED_THETA` for a theta that is NaN everywhere, else None."""
+    if name == "theta" and not np.any(np.isfinite(np.asarray(values, dtype=float))):
+        return UNDEFINED_THETA
+    return None
+
+
+def scalar_text(name: str, value: float) -> str:
+    """A final scalar as the run summary prints it: 6 digits, or why it has no value."""
+    return undefined_value(name, value) or f"{value:.6g}"
 
 
 def info_text(path) -> str:
@@ -39,8 +54,8 @@ def info_text(path) -> str:
     for name in SUMMARY_FIELDS:
         if name in last:
             v = np.asarray(last[name], dtype=float)
-            if name == "theta" and not np.any(np.isfinite(v)):
-                lines.append(f"  {name:15s} undefined (isotropic)")
+            if (text := undefined_value(name, v)) is not None:
+                lines.append(f"  {name:15s} {text}")
                 continue
             v = v[np.isfinite(v)] if name == "theta" else v
             lines.append(f"  {name:15s} {v.min(): .6g} / {v.mean(): .6g} / {v.max(): .6g} "

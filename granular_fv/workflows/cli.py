@@ -35,6 +35,7 @@ def _overrides(args) -> dict:
 
 
 def _cmd_run(args) -> int:
+    from granular_fv.io.report import scalar_text
     from granular_fv.workflows.run import run
 
     case = load_case(args.case, _overrides(args))
@@ -47,7 +48,8 @@ def _cmd_run(args) -> int:
     print(f"{result.path}: {result.status} at t = {result.time:.6g} s after {result.steps} "
           f"steps{cut}")
     keys = ("Tstar", "S", "theta", "tau_over_p", "viscosity_star")
-    print("  " + "  ".join(f"{k} = {result.final[k]:.6g}" for k in keys if k in result.final))
+    print("  " + "  ".join(f"{k} = {scalar_text(k, result.final[k])}" for k in keys
+                           if k in result.final))
     return 0
 
 
