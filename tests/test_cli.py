@@ -145,7 +145,7 @@ def test_invalid_values_in_file_name_the_file(tmp_path):
     res = cli_inprocess("run", bad, "-o", tmp_path / "o.h5")
     assert res.returncode == 2
     assert "bad.toml" in res.stderr and "material.restitution" in res.stderr
-    assert "1.5" in res.stderr and "(0, 1]" in res.stderr
+    assert "1.5" in res.stderr and "[0.5, 1]" in res.stderr
     bad.write_text(CASE.read_text().replace("[flow]", "[flwo]"))
     res = cli_inprocess("run", bad, "-o", tmp_path / "o.h5")
     assert res.returncode == 2 and "[flwo]" in res.stderr and "[flow]" in res.stderr

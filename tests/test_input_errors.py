@@ -149,12 +149,14 @@ def test_bounds_are_in_the_key_table():
     for key, allowed in [("diameter", "[1e-07, 1]"), ("density", "[0.001, 100000]"),
                          ("aspect_ratio", "[-0.99, 0.99]"), ("alpha", "[-10, 1]"),
                          ("shear_rate", "[1e-06, 1e+06]"), ("nu", "[0.001, 1)"),
-                         ("ny", "[1, 100000]"), ("tstar", "[1e-06, 1e+08]")]:
+                         ("ny", "[1, 100000]"), ("tstar", "[1e-06, 1e+08]"),
+                         ("restitution", "[0.5, 1]")]:
         assert allowed in lines[key], lines[key]
     assert "at most 1 m^2/s" in lines["diffusivity"]
     assert "t_end / every <= 1e6" in lines["every"]
     assert "at least 2 particle diameters" in lines["height"]
     assert "at most run.t_end" in lines["dt"]
+    assert "moderately inelastic" in lines["restitution"]
 
 
 def test_bundled_cases_and_studies_validate():
@@ -162,10 +164,26 @@ def test_bundled_cases_and_studies_validate():
         (load_study if path.name.startswith("study") else load_case)(path)
 
 
-def test_tiny_restitution_runs(tmp_path):
-    """e_n -> 0 is physical (perfectly inelastic) and well-posed: no bound above 0."""
+def test_restitution_below_the_closures_range_is_refused(tmp_path):
+    """e_n = 5e-324 on the shear cell ran for minutes at dt ~ 5e-3 s: the Garzo-Dufty
+    closures hold for moderately inelastic grains, e_n >= 0.5, for the case key, the fit's
+    --restitution and its data's e_n column alike."""
+    for value in ("5e-324", "0.49"):
+        rejected("run", CELL, "-o", tmp_path / "x.h5", "--set", f"material.restitution={value}",
+                 has=(str(CELL), f"key material.restitution = {value}", "must be in [0.5, 1]"))
+    rejected("fit", DEM, "-o", tmp_path / "fit", "--restitution", "0.49",
+             has=("--restitution 0.49: must be in [0.5, 1]",))
+    rows = _dem_rows()
+    column = rows[0].index("e_n")
+    soft = tmp_path / "soft.csv"
+    with soft.open("w", newline="") as f:
+        csv.writer(f).writerows([rows[0], [*rows[1][:column], "0.3", *rows[1][column + 1:]],
+                                 *rows[2:]])
+    rejected("fit", soft, "-o", tmp_path / "fit", has=(str(soft), "column e_n = 0.3",
+                                                      "must be in [0.5, 1]"))
+    assert not (tmp_path / "x.h5").exists() and not (tmp_path / "fit").exists()
     res = cli_inprocess("run", HOMOGENEOUS, "-o", tmp_path / "e.h5", "--set",
-                        "material.restitution=5e-324", "--set", 'run.method="steady"', "-q")
+                        "material.restitution=0.5", "--set", 'run.method="steady"', "-q")
     assert res.returncode == 0, res.stderr
 
 
@@ -261,8 +279,8 @@ def test_usage_errors_are_one_line():
 
 
 @pytest.mark.parametrize("options, has", [
-    (["--restitution", "0"], "--restitution 0.0: must be in (0, 1]"),
-    (["--restitution", "2"], "--restitution 2.0: must be in (0, 1]"),
+    (["--restitution", "0"], "--restitution 0.0: must be in [0.5, 1]"),
+    (["--restitution", "2"], "--restitution 2.0: must be in [0.5, 1]"),
     (["--nu-c", "1.5"], "--nu-c 1.5: must be in (0.4, 1)"),
     (["--sigma-s", "-1"], "--sigma-s -1.0: must be in [1e-09, 1]"),
     (["--sigma-s", "0"], "--sigma-s 0.0: must be in [1e-09, 1]"),

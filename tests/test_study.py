@@ -92,7 +92,7 @@ def test_invalid_key_exit_code_2(tmp_path):
     path = write_study(tmp_path / "bad2.toml", '"material.restitution" = [0.9, 1.5]\n')
     proc = cli("study", path, "-o", tmp_path / "out")
     assert proc.returncode == 2
-    assert "material.restitution = 1.5" in proc.stderr and "(0, 1]" in proc.stderr
+    assert "material.restitution = 1.5" in proc.stderr and "[0.5, 1]" in proc.stderr
 
 
 # --- running ---------------------------------------------------------------

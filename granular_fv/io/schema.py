@@ -18,6 +18,13 @@ from granular_fv.physics.orientation import check_orientation
 from granular_fv.physics.tensors import ISOTROPIC, pack_orientation, unpack_orientation
 
 REQUIRED = dataclasses.MISSING
+#: The smallest normal restitution e_n of a case (and of granular-fv fit): the closures are
+#: Garzo-Dufty kinetic theory in the first Sonine approximation with c* = 0, made for
+#: moderately inelastic grains (near-Maxwellian velocities); below e_n = 1/2 a term of their
+#: conductivity factor M turns negative in dense flows (its factor 5 + 3(1+e)^2(2e-1) nu g0),
+#: and runs only grow stiff (e_n = 5e-324 took minutes at dt ~ 5e-3 s).  The bundled cases,
+#: the tests and the measured data use e_n = 0.95, the fits of phi and psi e_n = 0.7 and 0.95.
+MIN_RESTITUTION = 0.5
 
 
 def key(default: Any = REQUIRED, *, low=None, high=None, low_open=False, high_open=False,
@@ -101,8 +108,9 @@ class MaterialSection:
                              "nondimensional runs)")
     diameter: float = key(low=1e-7, high=1.0, unit="m",
                           doc="volume-equivalent diameter d_v (0.1 um to 1 m)")
-    restitution: float = key(0.95, low=0.0, high=1.0, low_open=True,
-                             doc="normal restitution e_n (small e_n: stiff and slow runs)")
+    restitution: float = key(0.95, low=MIN_RESTITUTION, high=1.0,
+                             doc="normal restitution e_n (>= 0.5: the Garzo-Dufty closures are "
+                                 "for moderately inelastic grains)")
     aspect_ratio: float = key(0.0, low=-0.99, high=0.99,
                               doc="r_g = (l - d)/(l + d) (|r_g| <= 0.99: l/d or d/l up to "
                                   "199)")

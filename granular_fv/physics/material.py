@@ -11,7 +11,7 @@ class Material:
 
     density: float  # particle density rho_p [kg/m^3]
     diameter: float  # volume-equivalent diameter d_v [m]
-    restitution: float = 0.95  # normal restitution e_n, dimensionless, (0, 1]
+    restitution: float = 0.95  # normal restitution e_n, dimensionless, (0, 1]; cases: [0.5, 1]
     aspect_ratio: float = 0.0  # r_g = (l - d)/(l + d), dimensionless, (-1, 1)
     alpha: float = 1.0  # stress-orientation parameter of Eq. 4, <= 1 (Eq. 7)
     nu_c: float = 0.67  # critical volume fraction where g0 diverges

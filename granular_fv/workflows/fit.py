@@ -62,6 +62,7 @@ from pathlib import Path
 
 from granular_fv.errors import InputError
 from granular_fv.io.outputs import output_directory
+from granular_fv.io.schema import MIN_RESTITUTION
 from granular_fv.io.values import show
 from granular_fv.physics.orientation import (
     alignment_parameter_form,
@@ -126,7 +127,7 @@ def _parse_fixed(items) -> dict:
 
 #: The options' ranges (low, high, bracket, bracket): e_n and nu_c as the case keys
 #: material.restitution and material.nu_c, error scales as the data's error columns.
-OPTION_RANGES = {"restitution": (0.0, 1.0, "(", "]"), "nu_c": (0.4, 1.0, "(", ")"),
+OPTION_RANGES = {"restitution": (MIN_RESTITUTION, 1.0, "[", "]"), "nu_c": (0.4, 1.0, "(", ")"),
                  "sigma_s": (1e-9, 1.0, "[", "]"), "sigma_theta": (1e-9, 90.0, "[", "]"),
                  "sigma_stress": (1e-9, 10.0, "[", "]"), "sigma_tstar": (1e-9, 10.0, "[", "]")}
 

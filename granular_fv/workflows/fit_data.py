@@ -15,6 +15,7 @@ from pathlib import Path
 import pandas as pd
 
 from granular_fv.errors import InputError
+from granular_fv.io.schema import MIN_RESTITUTION
 from granular_fv.io.values import show
 
 REQUIRED_COLUMNS = ("nu", "r_g", "Tstar", "S", "theta")
@@ -45,7 +46,8 @@ def _check_row(name: str, value: float, nu_c: float) -> str | None:
         "r_g": (abs(value) < 1.0, "must be in (-1, 1)"),
         "S": (0.0 <= value <= 1.0, "must be in [0, 1]"),
         "theta": (-90.0 < value <= 90.0, "must be in (-90, 90] degrees"),
-        "e_n": (0.0 < value <= 1.0, "must be in (0, 1]"),
+        "e_n": (MIN_RESTITUTION <= value <= 1.0, f"must be in [{MIN_RESTITUTION:g}, 1] (as "
+                                                     f"material.restitution)"),
     }
     low, high = COLUMN_RANGES.get(name, DEFAULT_RANGE)
     ok, why = checks.get(name, (low <= value <= high, f"must be in [{low:g}, {high:g}]"))
