@@ -15,5 +15,6 @@ class DivergenceError(RuntimeError):
 
     def __init__(self, time: float, step: int, field: str, location: str, detail: str):
         self.time, self.step, self.field, self.location = time, step, field, location
+        self.detail = detail
         super().__init__(f"diverged at t = {time:.6g} s, step {step}: field {field} at "
                          f"{location}: {detail}")

@@ -21,6 +21,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
+from granular_fv.io.values import CaseError
 from granular_fv.physics import balance, closures
 from granular_fv.physics.derived import derived_fields
 from granular_fv.physics.energy_closure import SPHERE, EnergyClosure
@@ -339,5 +340,10 @@ class HomogeneousShearProblem(Problem):
         if self.case.run.method != "steady":
             return None
         model = self.model()
-        temperature, a5 = model.solver.steady_state()
+        try:
+            temperature, a5 = model.solver.steady_state()
+        except SteadyStateError as err:  # e.g. phi = 1, psi = 0: only the limit S -> 1, T -> 0
+            raise CaseError(f"{self.case.source}: key run.method = \"steady\": "
+                            f"{str(err).rstrip('.')}; run it with run.method = \"transient\" "
+                            f"to follow the flow") from None
         return model.fields(np.float64(temperature), a5)

@@ -34,6 +34,7 @@ uninterrupted run.
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
 import time as _time
@@ -55,9 +56,12 @@ log = logging.getLogger(__name__)
 #: 1e-13; a step that merely changed nothing (too small, or a stalled sweep) leaves O(1).
 STEADY_RESIDUAL_FACTOR = 100.0
 STEADY_RESIDUAL_FLOOR = 1e-6
-#: Watchdog: a run whose accepted steps stay below this fraction of the time scale for
-#: COLLAPSE_STEPS steps in a row has stalled (it would take ~1e9 steps per time scale).
-COLLAPSE_FRACTION = 1e-9
+#: Watchdog: a run whose last COLLAPSE_STEPS accepted steps have a median below
+#: COLLAPSE_FRACTION of the largest step its schedule allows (the time scale 1/gamma_dot, or
+#: run.dt_max, run.t_end or, with output.exact_times, output.every where smaller) has
+#: stalled: at that pace one time scale takes 1e4 steps, and a steady state (1e3 to 1e4 time
+#: scales) 1e7 or more (the bundled cells reach it in 11 and 13 steps).
+COLLAPSE_FRACTION = 1e-4
 COLLAPSE_STEPS = 100
 #: Step growth after a step that converged within the given number of sweeps.
 GROWTH = ((5, 4.0), (8, 2.5), (10, 1.5))
@@ -95,7 +99,8 @@ class Simulation:
         self.dt = schedule.dt
         self.rate = np.inf  # last scaled rate of change
         self.steady_residual = float("nan")  # the steady residual as a rate, when checked
-        self._tiny_steps = 0  # accepted steps in a row below COLLAPSE_FRACTION time scales
+        self._recent = collections.deque(maxlen=COLLAPSE_STEPS)  # the last accepted steps
+        self._last_cut: DivergenceError | None = None  # why the last step was cut (None: sweeps)
         self.history: list[tuple[float, float, int, float]] = []  # (t, dt, sweeps, residual)
         self.rejected = 0  # steps retried with a smaller dt
         self.sweeps = 0  # sweeps of every step tried
@@ -124,19 +129,34 @@ class Simulation:
         k = math.floor(self.time / every * (1 + 1e-12) + 1e-9) + 1
         return min(k * every, self.schedule.t_end)
 
+    def _largest_step(self) -> float:
+        """The largest step the schedule allows: the time scale, run.dt_max, run.t_end and,
+        with exact output times, output.every [s]."""
+        s = self.schedule
+        return min(s.time_scale, s.dt_max, s.t_end, s.output_every if s.exact_times else np.inf)
+
     def _watch_step_size(self, dt: float) -> None:
-        """Stop a run whose step size has collapsed (exit 3), the last state on disk."""
-        tiny = dt < COLLAPSE_FRACTION * self.schedule.time_scale
-        self._tiny_steps = self._tiny_steps + 1 if tiny else 0
-        if self._tiny_steps >= COLLAPSE_STEPS:
-            if self.writer is not None and self._last_written_time() != self.time:
-                self.write()
-            raise DivergenceError(self.time + dt, self.step + 1, "dt", "every cell",
-                                  f"the step size collapsed: {COLLAPSE_STEPS} steps in a row "
-                                  f"below {COLLAPSE_FRACTION:g} of the time scale "
-                                  f"{self.schedule.time_scale:.3g} s (dt = {dt:.3g} s); the "
-                                  f"sweeps cannot advance the solution (see solver.max_sweeps "
-                                  f"and solver.sweep_tol)")
+        """Stop a run whose step size has collapsed (exit 3), the last state on disk, naming
+        why its steps were cut: the state leaving the admissible set, or the sweeps."""
+        self._recent.append(dt)
+        if len(self._recent) < COLLAPSE_STEPS:
+            return
+        largest = self._largest_step()
+        pace = float(np.median(self._recent)) / largest  # a few large steps do not count
+        if pace >= COLLAPSE_FRACTION:
+            return
+        if self.writer is not None and self._last_written_time() != self.time:
+            self.write()
+        cut = self._last_cut
+        why = (f"steps are cut where the state leaves the admissible set ({cut.detail}): the "
+               f"solution runs into its edge" if cut else "the sweeps cannot advance the "
+               "solution (see solver.max_sweeps and solver.sweep_tol)")
+        raise DivergenceError(self.time + dt, self.step + 1, cut.field if cut else "dt",
+                              cut.location if cut else "every cell",
+                              f"the step size collapsed: the median of the last "
+                              f"{COLLAPSE_STEPS} steps is {pace:.2g} of the largest step "
+                              f"allowed ({largest:.3g} s), below {COLLAPSE_FRACTION:g} (dt = "
+                              f"{dt:.3g} s); {why}")
 
     def _steady_confirmed(self) -> bool:
         """The steady equations' residual is small too (models with ``steady_rate``)."""
@@ -183,12 +203,14 @@ class Simulation:
             converged, sweeps, residual, _ = model.step(dt_try, self.time + dt_try, self.scales)
             new = model.state
             self.sweeps += sweeps
+            inadmissible = None
             if converged:
                 try:
                     model.check(new, self.time + dt_try, self.step + 1)
                 except DivergenceError as err:
-                    converged, last_error = False, err
+                    converged, last_error, inadmissible = False, err, err
             if not converged:
+                self._last_cut = inadmissible
                 model.set_state(old)
                 self.rejected += 1
                 self.dt = dt_try * 0.5
