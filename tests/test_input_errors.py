@@ -24,6 +24,7 @@ from granular_fv.workflows.study import load_study
 
 HOMOGENEOUS = CASES / "homogeneous_shear.toml"
 CELL = CASES / "shear_cell.toml"
+ADIABATIC = CASES / "shear_cell_adiabatic.toml"
 SHORT = ("-q", "--set", "run.max_steps=2")
 DEM = ROOT / "tests" / "data" / "dem_rods_shear.csv"
 
@@ -121,9 +122,13 @@ def test_set_values_the_parser_cannot_take(value, why):
     (CELL, "material.diameter=1e300", "must be in [1e-07, 1]"),
     (CELL, "material.density=1e-300", "must be in [0.001, 100000]"),
     (CELL, "material.density=5e-324", "must be in [0.001, 100000]"),
+    (HOMOGENEOUS, "material.density=5e-324", "must be in [0.001, 100000]"),
     (HOMOGENEOUS, "flow.shear_rate=1e308", "must be in [1e-06, 1e+06]"),
     (CELL, "flow.wall_speed=1e300", "must be in (0, 1000]"),
     (CELL, "grid.height=5e-324", "at least 2 particle diameters"),
+    (CELL, "grid.height=1e6", "must be in (0, 100]"),
+    (CELL, "run.t_end=1e-300", "must be in [1e-09, 1e+12]"),
+    (HOMOGENEOUS, "run.t_end=1e-300", "must be in [1e-09, 1e+12]"),
     (CELL, "output.every=5e-324", "more than 1e+06"),
     (HOMOGENEOUS, "output.every=1e-300", "must be at least run.t_end / 1e+06 = 2e-06 s"),
     (CELL, "run.dt=1e300", "at most run.t_end = 1000 s"),
@@ -134,6 +139,8 @@ def test_set_values_the_parser_cannot_take(value, why):
     (HOMOGENEOUS, "temperature.initial_tstar=1e300", "must be in [1e-06, 1e+08]"),
     (HOMOGENEOUS, "orientation.psi=1e300", "must be in [0, 1e+10]"),
     (CELL, "flow.initial_perturbation=0.5", "must be below material.nu_c = 0.67"),
+    (ADIABATIC, "flow.nu=0.66", "key flow.initial_perturbation = 0.2: the largest initial "
+                                "volume fraction"),
     (CELL, "gravity.magnitude=1e308", "must be in [0, 10000]"),
     (CELL, "solver.max_sweeps=1000000000", "must be in [1, 1000]"),
 ])
@@ -141,6 +148,33 @@ def test_meaningless_magnitudes_are_range_errors(tmp_path, case, override, has):
     name = override.split("=")[0].split(".")[-1]
     rejected("run", case, "-o", tmp_path / "x.h5", "--set", override, has=(str(case), name, has))
     assert not (tmp_path / "x.h5").exists()
+
+
+def test_snapshot_count_is_checked_for_restarts_and_studies(tmp_path):
+    """run.t_end / output.every <= 1e6 holds wherever a case is read: a restart's --set and
+    a study's [set] or [vary] too."""
+    out = tmp_path / "cell.h5"
+    short = ("-q", "--set", "grid.ny=8", "--set", "run.t_end=0.001")
+    assert cli_inprocess("run", CELL, "-o", out, *short).returncode == 0
+    rejected("run", CELL, "--restart", out, *short, "--set", "run.t_end=2", "--set",
+             "output.every=1e-12", has=("key output.every = 1e-12", "2e+12 snapshots",
+                                        "more than 1e+06"))
+    set_every = write_study(tmp_path, '"flow.nu" = [0.3]', extra_set='"output.every" = 1e-9')
+    rejected("study", set_every, has=("with [set]", "key output.every = 1e-09", "more than 1e+06"))
+    vary_every = write_study(tmp_path, '"output.every" = [1e-9, 0.01]')
+    rejected("study", vary_every, has=("point 0 (output.every = 1e-09)", "more than 1e+06"))
+
+
+def test_homogeneous_steps_are_bounded_by_output_every_and_max_steps(tmp_path):
+    """`--set output.every=1e-9 --set run.max_steps=10` ran more than 5000 steps: it is
+    refused for its 2e9 snapshots, and run.max_steps holds where output.every is valid."""
+    rejected("run", HOMOGENEOUS, "-o", tmp_path / "a.h5", "--set", "output.every=1e-9", "--set",
+             "run.max_steps=10", has=(str(HOMOGENEOUS), "key output.every = 1e-09",
+                                      "2e+09 snapshots"))
+    res = cli_inprocess("run", HOMOGENEOUS, "-o", tmp_path / "b.h5", "-q", "--set",
+                        "output.every=1e-5", "--set", "run.max_steps=10")
+    assert res.returncode == 0, res.stderr
+    assert "max_steps at t = 0.0001 s after 10 steps" in res.stdout, res.stdout
 
 
 def test_bounds_are_in_the_key_table():
@@ -333,10 +367,10 @@ def test_fit_data_with_a_column_twice_or_non_physical_values(tmp_path):
 # --- studies --------------------------------------------------------------------------
 
 
-def write_study(tmp_path, vary: str, head: str = "") -> os.PathLike:
+def write_study(tmp_path, vary: str, head: str = "", extra_set: str = "") -> os.PathLike:
     path = tmp_path / "s.toml"
     path.write_text(f'[study]\nbase = "{HOMOGENEOUS}"\n{head}\n[set]\n"run.method" = '
-                    f'"steady"\n[vary]\n{vary}\n')
+                    f'"steady"\n{extra_set}\n[vary]\n{vary}\n')
     return path
 
 
