@@ -24,6 +24,7 @@ from granular_fv.workflows.study import load_study
 
 HOMOGENEOUS = CASES / "homogeneous_shear.toml"
 CELL = CASES / "shear_cell.toml"
+ADIABATIC = CASES / "shear_cell_adiabatic.toml"
 SHORT = ("-q", "--set", "run.max_steps=2")
 DEM = ROOT / "tests" / "data" / "dem_rods_shear.csv"
 
@@ -121,9 +122,13 @@ def test_set_values_the_parser_cannot_take(value, why):
     (CELL, "material.diameter=1e300", "must be in [1e-07, 1]"),
     (CELL, "material.density=1e-300", "must be in [0.001, 100000]"),
     (CELL, "material.density=5e-324", "must be in [0.001, 100000]"),
+    (HOMOGENEOUS, "material.density=5e-324", "must be in [0.001, 100000]"),
     (HOMOGENEOUS, "flow.shear_rate=1e308", "must be in [1e-06, 1e+06]"),
     (CELL, "flow.wall_speed=1e300", "must be in (0, 1000]"),
     (CELL, "grid.height=5e-324", "at least 2 particle diameters"),
+    (CELL, "grid.height=1e6", "must be in (0, 100]"),
+    (CELL, "run.t_end=1e-300", "must be in [1e-09, 1e+12]"),
+    (HOMOGENEOUS, "run.t_end=1e-300", "must be in [1e-09, 1e+12]"),
     (CELL, "output.every=5e-324", "more than 1e+06"),
     (HOMOGENEOUS, "output.every=1e-300", "must be at least run.t_end / 1e+06 = 2e-06 s"),
     (CELL, "run.dt=1e300", "at most run.t_end = 1000 s"),
@@ -134,6 +139,8 @@ def test_set_values_the_parser_cannot_take(value, why):
     (HOMOGENEOUS, "temperature.initial_tstar=1e300", "must be in [1e-06, 1e+08]"),
     (HOMOGENEOUS, "orientation.psi=1e300", "must be in [0, 1e+10]"),
     (CELL, "flow.initial_perturbation=0.5", "must be below material.nu_c = 0.67"),
+    (ADIABATIC, "flow.nu=0.66", "key flow.initial_perturbation = 0.2: the largest initial "
+                                "volume fraction"),
     (CELL, "gravity.magnitude=1e308", "must be in [0, 10000]"),
     (CELL, "solver.max_sweeps=1000000000", "must be in [1, 1000]"),
 ])
@@ -143,18 +150,47 @@ def test_meaningless_magnitudes_are_range_errors(tmp_path, case, override, has):
     assert not (tmp_path / "x.h5").exists()
 
 
+def test_snapshot_count_is_checked_for_restarts_and_studies(tmp_path):
+    """run.t_end / output.every <= 1e6 holds wherever a case is read: a restart's --set and
+    a study's [set] or [vary] too."""
+    out = tmp_path / "cell.h5"
+    short = ("-q", "--set", "grid.ny=8", "--set", "run.t_end=0.001")
+    assert cli_inprocess("run", CELL, "-o", out, *short).returncode == 0
+    rejected("run", CELL, "--restart", out, *short, "--set", "run.t_end=2", "--set",
+             "output.every=1e-12", has=("key output.every = 1e-12", "2e+12 snapshots",
+                                        "more than 1e+06"))
+    set_every = write_study(tmp_path, '"flow.nu" = [0.3]', extra_set='"output.every" = 1e-9')
+    rejected("study", set_every, has=("with [set]", "key output.every = 1e-09", "more than 1e+06"))
+    vary_every = write_study(tmp_path, '"output.every" = [1e-9, 0.01]')
+    rejected("study", vary_every, has=("point 0 (output.every = 1e-09)", "more than 1e+06"))
+
+
+def test_homogeneous_steps_are_bounded_by_output_every_and_max_steps(tmp_path):
+    """`--set output.every=1e-9 --set run.max_steps=10` ran more than 5000 steps: it is
+    refused for its 2e9 snapshots, and run.max_steps holds where output.every is valid."""
+    rejected("run", HOMOGENEOUS, "-o", tmp_path / "a.h5", "--set", "output.every=1e-9", "--set",
+             "run.max_steps=10", has=(str(HOMOGENEOUS), "key output.every = 1e-09",
+                                      "2e+09 snapshots"))
+    res = cli_inprocess("run", HOMOGENEOUS, "-o", tmp_path / "b.h5", "-q", "--set",
+                        "output.every=1e-5", "--set", "run.max_steps=10")
+    assert res.returncode == 0, res.stderr
+    assert "max_steps at t = 0.0001 s after 10 steps" in res.stdout, res.stdout
+
+
 def test_bounds_are_in_the_key_table():
     lines = {line.split()[0]: line for line in describe_keys().splitlines()
              if line.startswith("  ")}
     for key, allowed in [("diameter", "[1e-07, 1]"), ("density", "[0.001, 100000]"),
                          ("aspect_ratio", "[-0.99, 0.99]"), ("alpha", "[-10, 1]"),
                          ("shear_rate", "[1e-06, 1e+06]"), ("nu", "[0.001, 1)"),
-                         ("ny", "[1, 100000]"), ("tstar", "[1e-06, 1e+08]")]:
+                         ("ny", "[1, 100000]"), ("tstar", "[1e-06, 1e+08]"),
+                         ("restitution", "[0.5, 1]")]:
         assert allowed in lines[key], lines[key]
     assert "at most 1 m^2/s" in lines["diffusivity"]
     assert "t_end / every <= 1e6" in lines["every"]
     assert "at least 2 particle diameters" in lines["height"]
     assert "at most run.t_end" in lines["dt"]
+    assert "moderately inelastic" in lines["restitution"]
 
 
 def test_bundled_cases_and_studies_validate():
@@ -162,10 +198,26 @@ def test_bundled_cases_and_studies_validate():
         (load_study if path.name.startswith("study") else load_case)(path)
 
 
-def test_tiny_restitution_runs(tmp_path):
-    """e_n -> 0 is physical (perfectly inelastic) and well-posed: no bound above 0."""
+def test_restitution_below_the_closures_range_is_refused(tmp_path):
+    """e_n = 5e-324 on the shear cell ran for minutes at dt ~ 5e-3 s: the Garzo-Dufty
+    closures hold for moderately inelastic grains, e_n >= 0.5, for the case key, the fit's
+    --restitution and its data's e_n column alike."""
+    for value in ("5e-324", "0.49"):
+        rejected("run", CELL, "-o", tmp_path / "x.h5", "--set", f"material.restitution={value}",
+                 has=(str(CELL), f"key material.restitution = {value}", "must be in [0.5, 1]"))
+    rejected("fit", DEM, "-o", tmp_path / "fit", "--restitution", "0.49",
+             has=("--restitution 0.49: must be in [0.5, 1]",))
+    rows = _dem_rows()
+    column = rows[0].index("e_n")
+    soft = tmp_path / "soft.csv"
+    with soft.open("w", newline="") as f:
+        csv.writer(f).writerows([rows[0], [*rows[1][:column], "0.3", *rows[1][column + 1:]],
+                                 *rows[2:]])
+    rejected("fit", soft, "-o", tmp_path / "fit", has=(str(soft), "column e_n = 0.3",
+                                                      "must be in [0.5, 1]"))
+    assert not (tmp_path / "x.h5").exists() and not (tmp_path / "fit").exists()
     res = cli_inprocess("run", HOMOGENEOUS, "-o", tmp_path / "e.h5", "--set",
-                        "material.restitution=5e-324", "--set", 'run.method="steady"', "-q")
+                        "material.restitution=0.5", "--set", 'run.method="steady"', "-q")
     assert res.returncode == 0, res.stderr
 
 
@@ -262,8 +314,8 @@ def test_usage_errors_are_one_line():
 
 
 @pytest.mark.parametrize("options, has", [
-    (["--restitution", "0"], "--restitution 0.0: must be in (0, 1]"),
-    (["--restitution", "2"], "--restitution 2.0: must be in (0, 1]"),
+    (["--restitution", "0"], "--restitution 0.0: must be in [0.5, 1]"),
+    (["--restitution", "2"], "--restitution 2.0: must be in [0.5, 1]"),
     (["--nu-c", "1.5"], "--nu-c 1.5: must be in (0.4, 1)"),
     (["--sigma-s", "-1"], "--sigma-s -1.0: must be in [1e-09, 1]"),
     (["--sigma-s", "0"], "--sigma-s 0.0: must be in [1e-09, 1]"),
@@ -316,10 +368,10 @@ def test_fit_data_with_a_column_twice_or_non_physical_values(tmp_path):
 # --- studies --------------------------------------------------------------------------
 
 
-def write_study(tmp_path, vary: str, head: str = "") -> os.PathLike:
+def write_study(tmp_path, vary: str, head: str = "", extra_set: str = "") -> os.PathLike:
     path = tmp_path / "s.toml"
     path.write_text(f'[study]\nbase = "{HOMOGENEOUS}"\n{head}\n[set]\n"run.method" = '
-                    f'"steady"\n[vary]\n{vary}\n')
+                    f'"steady"\n{extra_set}\n[vary]\n{vary}\n')
     return path
 
 

@@ -35,6 +35,7 @@ def _overrides(args) -> dict:
 
 
 def _cmd_run(args) -> int:
+    from granular_fv.io.report import scalar_text
     from granular_fv.workflows.run import run
 
     case = load_case(args.case, _overrides(args))
@@ -47,7 +48,8 @@ def _cmd_run(args) -> int:
     print(f"{result.path}: {result.status} at t = {result.time:.6g} s after {result.steps} "
           f"steps{cut}" + (f": {result.message}" if result.message else ""))
     keys = ("Tstar", "S", "theta", "tau_over_p", "viscosity_star")
-    print("  " + "  ".join(f"{k} = {result.final[k]:.6g}" for k in keys if k in result.final))
+    print("  " + "  ".join(f"{k} = {scalar_text(k, result.final[k])}" for k in keys
+                           if k in result.final))
     return 0
 
 
@@ -204,6 +206,12 @@ def _one_line(message) -> str:
     return " ".join(line.strip() for line in str(message).splitlines() if line.strip())
 
 
+def _os_error(err: OSError) -> str:
+    """An OSError in one line, naming its files: ``PATH: Is a directory``."""
+    names = " -> ".join(str(n) for n in (err.filename, err.filename2) if n is not None)
+    return f"{names}: {err.strerror or err}" if names else _one_line(err)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -225,6 +233,9 @@ def main(argv=None) -> int:
         except (OSError, ValueError):  # stdout is no file (captured)
             pass
         return 0
+    except OSError as err:  # a file that cannot be read or written: input, not a crash
+        print(f"granular-fv: error: {_os_error(err)}", file=sys.stderr)
+        return EXIT_INPUT
 
 
 if __name__ == "__main__":
