@@ -411,3 +411,12 @@ def test_scheduler_address_is_checked_at_once(tmp_path, address):
     rejected("study", write_study(tmp_path, '"flow.nu" = [0.3]'), "--scheduler", address,
              has=("--scheduler", "PROTOCOL://HOST:PORT"))
     assert time.perf_counter() - start < 5
+
+
+def test_steady_solve_without_randomisation_is_refused():
+    """psi = 0 with alignment has no steady orientation: the direct steady solve used to
+    return a spurious root (S = 0.227 where the transient heads to S -> 1)."""
+    rejected("run", HOMOGENEOUS, "--set", "orientation.psi=0.0", "--set",
+             'run.method="steady"',
+             has=("key orientation.psi = 0.0", "no steady orientation",
+                  'with run.method = "steady"'))

@@ -314,6 +314,12 @@ def _cross_checks(c: Case, data: _Input) -> None:
             and c.kind == "homogeneous_shear" and c.run.method == "steady":
         raise CaseError(f"{src}: key material.restitution = 1.0: a steady sheared state needs "
                         f"dissipation, must be in (0, 1) with run.method = \"steady\"")
+    if c.kind == "homogeneous_shear" and c.run.method == "steady" \
+            and c.orientation.psi == 0.0 and c.orientation_model().alignment(
+                c.material.aspect_ratio) != 0.0:
+        raise CaseError(f"{src}: key orientation.psi = 0.0: without collisional randomisation "
+                        f"aligning grains have no steady orientation (A tends to a degenerate "
+                        f"tensor), must be in (0, 1e+10] with run.method = \"steady\"")
     _check_orientation_key(src, "orientation.initial", c.orientation.initial)
     for side in BOUNDARY_SIDES:
         name = f"boundaries.{side}.wall_orientation"
