@@ -3,6 +3,8 @@
 import io
 import math
 
+from helpers import CASES, cli_inprocess
+
 from granular_fv.io.progress import Progress
 
 
@@ -60,3 +62,18 @@ def test_run_summary_says_theta_is_undefined_when_isotropic(tmp_path):
     res = cli_inprocess("run", CASES / "homogeneous_shear.toml", "-o", tmp_path / "hs.h5", "-q",
                         "--set", 'run.method="steady"')
     assert "theta = 11.0592" in res.stdout, res.stdout
+
+
+def test_large_grids_are_announced_before_they_are_built(tmp_path):
+    """Setting up 10^5 cells takes about 20 s: a run says so before it builds them, and a
+    small grid does not (its first progress line comes at once)."""
+    from granular_fv.workflows.run import ANNOUNCED_CELLS
+
+    big = cli_inprocess("run", CASES / "shear_cell.toml", "-o", tmp_path / "big.h5",
+                        "--set", f"grid.ny={ANNOUNCED_CELLS}", "--set", "run.max_steps=1")
+    assert big.returncode == 0, big.stderr
+    first = big.stderr.splitlines()[0]
+    assert first == f"{tmp_path / 'big.h5'}: setting up shear_cell on {ANNOUNCED_CELLS} cells"
+    small = cli_inprocess("run", CASES / "shear_cell.toml", "-o", tmp_path / "small.h5",
+                          "--set", "grid.ny=50", "--set", "run.max_steps=1")
+    assert small.returncode == 0 and small.stderr.splitlines()[0].startswith("step")

@@ -21,6 +21,9 @@ log = logging.getLogger(__name__)
 
 #: Sections that may differ between a run and its restart.
 RESTART_FREE_SECTIONS = ("run", "output")
+#: Grids from this many cells on are announced before they are built (setting up 10^5 cells
+#: takes about 20 s, with nothing else to show).
+ANNOUNCED_CELLS = 5000
 
 
 @dataclass
@@ -122,6 +125,9 @@ def _run_locked(case: Case, path: Path, lock: FileLock, restart: bool, quiet: bo
             w.write(0.0, 0, 0.0, direct)
             w.finish("steady_solve", "", final)
         return RunResult(path, "steady_solve", 0.0, 0, final)
+    cells = int(np.prod([len(v) for v in problem.grid.values()])) if problem.grid else 0
+    if not quiet and case.output.progress > 0 and cells >= ANNOUNCED_CELLS:
+        note(f"{path}: setting up {case.kind} on {cells} cells")  # seconds before step 1
     sim = simulation_from_case(case, quiet=quiet)
     if restart:
         last = read_last(path)
