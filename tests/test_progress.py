@@ -77,3 +77,15 @@ def test_large_grids_are_announced_before_they_are_built(tmp_path):
     small = cli_inprocess("run", CASES / "shear_cell.toml", "-o", tmp_path / "small.h5",
                           "--set", "grid.ny=50", "--set", "run.max_steps=1")
     assert small.returncode == 0 and small.stderr.splitlines()[0].startswith("step")
+
+
+def test_final_theta_is_the_mean_where_it_is_defined():
+    """One isotropic cell (theta NaN) does not make a profile's mean theta undefined; only an
+    isotropic state everywhere does."""
+    import numpy as np
+
+    from granular_fv.problems.base import field_means
+
+    means = field_means({"theta": np.array([10.0, np.nan, 20.0]), "S": np.array([1.0, 0, 2])})
+    assert means["theta"] == 15.0 and means["S"] == 1.0
+    assert np.isnan(field_means({"theta": np.full(3, np.nan)})["theta"])

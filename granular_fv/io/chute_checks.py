@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from granular_fv.io.schema import BOUNDARY_SIDES
 from granular_fv.io.values import CaseError
 
 #: Widest cell of a chute, in diameters (docs/physics.md, "The free surface of a chute").
 MAX_CELL_D = 0.5
-from granular_fv.io.schema import BOUNDARY_SIDES
 
 
 def check_free_surface(c, name_of) -> None:

@@ -3,14 +3,13 @@ for a chute profiles against y/d with the start-up history."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import json  # noqa: E402
-
 import numpy as np  # noqa: E402
 
 from granular_fv.errors import InputError  # noqa: E402

@@ -82,7 +82,7 @@ def wall_diagnostics(engine, q: np.ndarray, it) -> dict[str, np.ndarray]:
     conduction through the half cell at fixed-T walls).
     """
     g, m = engine.geometry, engine.material
-    qf, k = it.face, it.viscous
+    qf = it.face
     faces, cells = g.wall_faces, g.wall_cells
     out = {"slip_velocity": np.array([qf[VX, f] - b.wall_velocity
                                       for f, b in zip(faces, engine.boundaries, strict=True)]),

@@ -23,6 +23,18 @@ from granular_fv.physics.invariants import check_state
 log = logging.getLogger(__name__)
 
 
+def field_means(fields: dict) -> dict[str, float]:
+    """The mean of every field over the cells (the final scalars of 1D runs); theta is the
+    mean over the cells where it is defined (NaN only where A is isotropic everywhere)."""
+    out = {}
+    for name, values in fields.items():
+        v = np.asarray(values, dtype=float)
+        finite = np.isfinite(v)
+        out[name] = float(np.mean(v[finite]) if name == "theta" and finite.any()
+                          else np.mean(v))
+    return out
+
+
 class Problem:
     """Base of the problems: the case and the pieces every kind defines."""
 
@@ -60,7 +72,7 @@ class Problem:
     def final_scalars(self, sim) -> dict:
         """Scalar diagnostics of the final state (the study table's columns)."""
         fields, _ = sim.snapshot()
-        return {k: float(np.mean(v)) for k, v in fields.items()}
+        return field_means(fields)
 
     def callbacks(self) -> list:
         """Stop criteria of the kind, run after every accepted step (callables

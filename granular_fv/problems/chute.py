@@ -26,7 +26,7 @@ from granular_fv.physics.chute import (
     steady_band,
 )
 from granular_fv.physics.closures import pressure, pressure_factor
-from granular_fv.problems.base import EngineModel, Problem
+from granular_fv.problems.base import EngineModel, Problem, field_means
 from granular_fv.problems.chute_monitor import ChuteMonitor
 from granular_fv.problems.shear_cell import (
     gravity_vector,
@@ -146,7 +146,7 @@ class ChuteProblem(Problem):
 
     def final_scalars(self, sim) -> dict:
         fields, walls = sim.snapshot()
-        final = {k: float(np.mean(v)) for k, v in fields.items()}
+        final = field_means(fields)
         final.update(wall_outputs(walls))
         geometry = sim.engine.geometry
         final.update(chute_diagnostics(geometry.y, geometry.dy, fields["nu"], fields["vx"],

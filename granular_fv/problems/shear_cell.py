@@ -16,7 +16,7 @@ from granular_fv.model.boundaries import WallCondition
 from granular_fv.model.engine import Engine, SweepSettings
 from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX, VY
 from granular_fv.physics.closures import pressure
-from granular_fv.problems.base import EngineModel, Problem
+from granular_fv.problems.base import EngineModel, Problem, field_means
 
 
 def walls_from_case(case, speeds=None) -> tuple[WallCondition, WallCondition]:
@@ -116,7 +116,7 @@ class ShearCellProblem(Problem):
 
     def final_scalars(self, sim) -> dict:
         fields, walls = sim.snapshot()
-        final = {k: float(np.mean(v)) for k, v in fields.items()}
+        final = field_means(fields)
         final.update(wall_outputs(walls))
         final["rate"] = sim.rate
         final["max_mass_correction"] = sim.engine.max_mass_correction

@@ -15,6 +15,7 @@ from granular_fv.io.outputs import output_file
 from granular_fv.io.progress import note
 from granular_fv.io.snapshots import SnapshotFileError, SnapshotWriter, read_last
 from granular_fv.problems import problem_for
+from granular_fv.problems.base import field_means
 from granular_fv.workflows.simulation import Schedule, Simulation
 
 log = logging.getLogger(__name__)
@@ -121,7 +122,7 @@ def _run_locked(case: Case, path: Path, lock: FileLock, restart: bool, quiet: bo
     if direct is not None:
         with SnapshotWriter(path, case.to_json(), problem.grid, walls=problem.wall_fields,
                             extra_attrs=problem.file_attrs, lock=lock) as w:
-            final = {k: float(np.mean(v)) for k, v in direct.items()}
+            final = field_means(direct)
             w.write(0.0, 0, 0.0, direct)
             w.finish("steady_solve", "", final)
         return RunResult(path, "steady_solve", 0.0, 0, final)
