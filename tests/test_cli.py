@@ -68,6 +68,9 @@ def test_info_and_plot(run_file, tmp_path):
     res = cli("plot", run_file, "-o", png)
     assert res.returncode == 0, res.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10000
+    res = cli_inprocess("plot", run_file, "-o", tmp_path / "named")  # no suffix: a PNG
+    assert res.returncode == 0 and res.stdout.strip() == str(tmp_path / "named.png")
+    assert (tmp_path / "named.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_steady_method(tmp_path):

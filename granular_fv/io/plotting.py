@@ -29,7 +29,10 @@ def plot_file(path, output=None) -> Path:
     ds = open_snapshots(path)  # a damaged file raises SnapshotFileError (exit 2)
     if ds.sizes["time"] == 0:
         raise InputError(f"{path}: holds no snapshot yet (a run is writing it); plot it later")
-    out = output_file(Path(output) if output else Path(path).with_suffix(".png"), ".png")
+    out = Path(output) if output else Path(path).with_suffix(".png")
+    if not out.suffix:  # matplotlib writes NAME.png then: name the file it writes
+        out = out.with_name(out.name + ".png")
+    out = output_file(out, ".png")
     case = json.loads(ds.attrs["case"])
     if case["case"]["kind"] == "chute":
         fig = _chute(ds, case)
