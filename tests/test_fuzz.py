@@ -8,8 +8,8 @@ removed keys, sections that are no tables, and the file itself damaged (non-UTF-
 truncated, nesting too deep). Runs are kept short (run.max_steps = 2, a small grid, a wall-time
 limit); a run that takes longer than TIMEOUT fails the test.
 
-The counts of the last run (tried, exit 0/2/3) are written to COUNTS_FILE for
-docs/numerics.md.
+The counts of the last run (tried, exit 0/2/3) are written to COUNTS_NAME in pytest's
+temporary directory, for docs/user_guide.md.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ import math
 import os
 import re
 import signal
-import tempfile
 import tomllib
 from collections import Counter
 from pathlib import Path
@@ -35,13 +34,15 @@ from hypothesis import strategies as st  # noqa: E402
 from granular_fv.io import schema  # noqa: E402
 from granular_fv.io.values import _allowed_types  # noqa: E402
 
-BASES = ("homogeneous_shear.toml", "shear_cell.toml", "shear_cell_adiabatic.toml")
+BASES = ("homogeneous_shear.toml", "shear_cell.toml", "shear_cell_adiabatic.toml",
+         "chute.toml")
 #: Seconds one example may take (a run is limited to about 3 s of wall time).
 TIMEOUT = 60
-COUNTS_FILE = Path(tempfile.gettempdir()) / "granular_fv_fuzz_counts.json"
+COUNTS_NAME = "granular_fv_fuzz_counts.json"  # written in pytest's temporary directory
 #: The longest message an error may print.
 MAX_MESSAGE = 1200
 SHORT = {"run": {"max_steps": 2, "max_wall_time": 3.0}, "grid": {"ny": 8}}
+CHUTE_CELLS = 90
 
 
 def _base(name: str) -> dict:
@@ -49,6 +50,8 @@ def _base(name: str) -> dict:
     for section, keys in SHORT.items():
         if section in raw or section == "run":
             raw.setdefault(section, {}).update(keys)
+    if raw["case"]["kind"] == "chute":  # the coarsest chute grid allowed (cells of d/2)
+        raw["grid"]["ny"] = CHUTE_CELLS
     return raw
 
 
@@ -286,8 +289,9 @@ def _fuzz(examples: int, tmp_path_factory):
     run()
     record = {"examples": examples, **dict(sorted(counts.items())),
               "mutations": dict(sorted(ops.items()))}
-    COUNTS_FILE.write_text(json.dumps(record, indent=1) + "\n")
-    print(f"fuzz counts ({COUNTS_FILE}): {record}")
+    counts_file = tmp_path_factory.getbasetemp() / COUNTS_NAME
+    counts_file.write_text(json.dumps(record, indent=1) + "\n")
+    print(f"fuzz counts ({counts_file}): {record}")
     # the inputs must reach real runs and the checks too
     assert counts["exit 0"] >= examples // 10 and counts["exit 2"] >= examples // 4, record
     return record
