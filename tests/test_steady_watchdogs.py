@@ -75,7 +75,7 @@ def test_aligning_without_randomisation_keeps_a_admissible(tmp_path):
     res = cli_inprocess("run", CASES / "homogeneous_shear.toml", "-o", tmp_path / "s.h5", *aligned,
                         "--set", 'run.method="steady"')
     assert res.returncode == 2 and len(res.stderr.splitlines()) == 1, res.stderr
-    assert 'key run.method = "steady": no steady homogeneous state found' in res.stderr
+    assert "key orientation.psi = 0.0" in res.stderr and "no steady orientation" in res.stderr
     assert not (tmp_path / "s.h5").exists()
 
 
