@@ -62,19 +62,7 @@ def _histories(ds):
 
 def _profiles(ds):
     fig, axes = plt.subplots(3, 3, figsize=(12, 10))
-    y = ds.y.values
-    nt = ds.sizes["time"]
-    picks = sorted(set(np.linspace(0, nt - 1, min(nt, 5)).astype(int)))
-    for ax, (name, label) in zip(axes.flat[:6], PROFILES_1D, strict=True):
-        if _absent(ax, ds, name):
-            continue
-        for k in picks:
-            ax.plot(ds[name].values[k], y, label=f"t = {float(ds.time[k]):.3g} s",
-                    lw=2 if k == nt - 1 else 1, alpha=1 if k == nt - 1 else 0.5)
-        ax.set_xlabel(label)
-        ax.set_ylabel("y [m]")
-        ax.grid(alpha=0.3)
-    axes.flat[0].legend(fontsize=7)
+    _profile_panels(axes.flat[:6], ds, ds.y.values, "y [m]")
     t = ds.time.values
     third = ((ds["wall_slip_velocity"], "wall slip v_x − U_w [m/s]")
              if "wall_slip_velocity" in ds else (ds["vx"].isel(y=0), "v_x at first cell [m/s]"))
@@ -103,18 +91,7 @@ def _chute(ds, case):
     fig, axes = plt.subplots(3, 3, figsize=(12, 10))
     d, rho = case["material"]["diameter"], case["material"]["density"]
     y = ds.y.values
-    nt = ds.sizes["time"]
-    picks = sorted(set(np.linspace(0, nt - 1, min(nt, 5)).astype(int)))
-    for ax, (name, label) in zip(axes.flat[:6], PROFILES_1D, strict=True):
-        if _absent(ax, ds, name):
-            continue
-        for k in picks:
-            ax.plot(ds[name].values[k], y / d, label=f"t = {float(ds.time[k]):.3g} s",
-                    lw=2 if k == nt - 1 else 1, alpha=1 if k == nt - 1 else 0.5)
-        ax.set_xlabel(label)
-        ax.set_ylabel("y / d")
-        ax.grid(alpha=0.3)
-    axes.flat[0].legend(fontsize=7)
+    _profile_panels(axes.flat[:6], ds, y / d, "y / d")
     t = ds.time.values
     dy = float(y[1] - y[0]) if len(y) > 1 else 1.0
     series = [chute_diagnostics(y, dy, nu, vx, rho)
@@ -128,6 +105,22 @@ def _chute(ds, case):
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     return fig
+
+
+def _profile_panels(axes, ds, height, ylabel: str) -> None:
+    """The PROFILES_1D fields against ``height`` at up to five times, the last in bold."""
+    nt = ds.sizes["time"]
+    picks = sorted(set(np.linspace(0, nt - 1, min(nt, 5)).astype(int)))
+    for ax, (name, label) in zip(axes, PROFILES_1D, strict=True):
+        if _absent(ax, ds, name):
+            continue
+        for k in picks:
+            ax.plot(ds[name].values[k], height, label=f"t = {float(ds.time[k]):.3g} s",
+                    lw=2 if k == nt - 1 else 1, alpha=1 if k == nt - 1 else 0.5)
+        ax.set_xlabel(label)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
 
 
 def _absent(ax, ds, name) -> bool:

@@ -14,10 +14,11 @@ sqrt(g d) (the nominal rate is (g/d)^(1/2)).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from granular_fv.io.snapshots import WALL_FIELDS
-from granular_fv.model.engine import Engine, SweepSettings
+from granular_fv.model.engine import SweepSettings
 from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX
 from granular_fv.physics.chute import (
     bagnold_velocity,
@@ -26,13 +27,11 @@ from granular_fv.physics.chute import (
     steady_band,
 )
 from granular_fv.physics.closures import pressure, pressure_factor
-from granular_fv.problems.base import EngineModel, Problem, field_means
 from granular_fv.problems.chute_monitor import ChuteMonitor
 from granular_fv.problems.shear_cell import (
+    ShearCellProblem,
     gravity_vector,
     prescribed_temperature,
-    wall_outputs,
-    walls_from_case,
 )
 
 #: Smallest volume fraction of an iterate: the lid's cells are a near vacuum, where a Newton
@@ -52,28 +51,17 @@ FINAL_SCALARS = ("holdup", "mean_nu", "flow_depth", "mean_velocity", "surface_ve
                  "max_mass_correction", "acceleration", "growth_rate")
 
 
-class ChuteProblem(Problem):
-    """The 1D chute from rest."""
+class ChuteProblem(ShearCellProblem):
+    """The 1D chute: the shear cell's engine with its base at rest, gravity along the incline
+    and a free surface on top (module docstring)."""
 
     kind = "chute"
-    wall_fields = WALL_FIELDS
+    wall_speeds = (0.0, 0.0)
 
     @property
     def depth(self) -> float:
         """The layer depth at rest [m]."""
         return self.case.flow.layer_depth * self.case.material.diameter
-
-    def engine(self) -> Engine:
-        case = self.case
-        return Engine(case.material_model(), case.orientation_model(), case.grid.ny,
-                      case.grid.height, walls_from_case(case, speeds=(0.0, 0.0)),
-                      gravity_vector(case),
-                      SweepSettings(case.solver.sweep_tol, case.solver.max_sweeps,
-                                    assembly=case.solver.assembly, upwind_mass=True,
-                                    nu_floor=NU_FLOOR, nu_vacuum=NU_VACUUM),
-                      prescribed_temperature=prescribed_temperature(case),
-                      orientation_diffusivity=case.orientation.diffusivity,
-                      density_gradient_flux=case.temperature.density_gradient_flux)
 
     def callbacks(self) -> list:
         """The run's own stop criteria: accelerating, decelerating, stopping."""
@@ -81,8 +69,11 @@ class ChuteProblem(Problem):
         return [ChuteMonitor(case.material.nu_c, self.depth, case.gravity.magnitude,
                              case.gravity.incline_deg)]
 
-    def model(self) -> EngineModel:
-        return EngineModel(self.engine(), self.case.shear_rate())
+    def sweep_settings(self) -> SweepSettings:
+        """The case's [solver] with the upwind mass flux, the nu floor and the near-vacuum
+        sweep test of the free surface (docs/physics.md, "The free surface of a chute")."""
+        return dataclasses.replace(super().sweep_settings(), upwind_mass=True,
+                                   nu_floor=NU_FLOOR, nu_vacuum=NU_VACUUM)
 
     def start_profile(self) -> tuple[float, float, float]:
         """(nu, depth [m], beta [deg]) of the initial layer: at rest, flow.nu over
@@ -136,24 +127,12 @@ class ChuteProblem(Problem):
         s[DPDY] = pressure(case.flow.nu, s[TEMP], case.material_model()) / dy
         return s
 
-    @property
-    def grid(self) -> dict:
-        ny, h = self.case.grid.ny, self.case.grid.height
-        return {"y": (np.arange(ny) + 0.5) * (h / ny)}
-
-    def state_from_snapshot(self, fields: dict) -> np.ndarray:
-        return np.array([fields[name] for name in ENGINE_FIELDS])
-
-    def final_scalars(self, sim) -> dict:
-        fields, walls = sim.snapshot()
-        final = field_means(fields)
-        final.update(wall_outputs(walls))
+    def kind_scalars(self, sim, fields: dict, walls: dict) -> dict:
+        """The chute diagnostics, the lid's share of the weight and the floor's mass."""
         geometry = sim.engine.geometry
-        final.update(chute_diagnostics(geometry.y, geometry.dy, fields["nu"], fields["vx"],
-                                       self.case.material.density))
+        out = chute_diagnostics(geometry.y, geometry.dy, fields["nu"], fields["vx"],
+                                self.case.material.density)
         lid, base = walls["normal_stress"][1], walls["normal_stress"][0]
-        final["lid_pressure_fraction"] = float(lid / base)  # sigma_yy on lid / on base
-        final["rate"] = sim.rate
-        final["max_mass_correction"] = sim.engine.max_mass_correction
-        final["floor_mass_fraction"] = sim.engine.floor_mass / float(np.sum(fields["nu"]))
-        return final
+        out["lid_pressure_fraction"] = float(lid / base)  # sigma_yy on lid / on base
+        out["floor_mass_fraction"] = sim.engine.floor_mass / float(np.sum(fields["nu"]))
+        return out

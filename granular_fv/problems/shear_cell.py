@@ -60,12 +60,20 @@ class ShearCellProblem(Problem):
     kind = "shear_cell"
     wall_fields = WALL_FIELDS
 
+    #: Wall speeds (bottom, top) [m/s]; None: -U/2 and +U/2 (flow.wall_speed).
+    wall_speeds: tuple[float, float] | None = None
+
+    def sweep_settings(self) -> SweepSettings:
+        """The nonlinear sweep control of the case's [solver]."""
+        case = self.case
+        return SweepSettings(case.solver.sweep_tol, case.solver.max_sweeps,
+                             assembly=case.solver.assembly)
+
     def engine(self) -> Engine:
         case = self.case
         return Engine(case.material_model(), case.orientation_model(), case.grid.ny,
-                      case.grid.height, walls_from_case(case), gravity_vector(case),
-                      SweepSettings(case.solver.sweep_tol, case.solver.max_sweeps,
-                                    assembly=case.solver.assembly),
+                      case.grid.height, walls_from_case(case, self.wall_speeds),
+                      gravity_vector(case), self.sweep_settings(),
                       prescribed_temperature=prescribed_temperature(case),
                       orientation_diffusivity=case.orientation.diffusivity,
                       density_gradient_flux=case.temperature.density_gradient_flux,
@@ -120,4 +128,9 @@ class ShearCellProblem(Problem):
         final.update(wall_outputs(walls))
         final["rate"] = sim.rate
         final["max_mass_correction"] = sim.engine.max_mass_correction
+        final.update(self.kind_scalars(sim, fields, walls))
         return final
+
+    def kind_scalars(self, sim, fields: dict, walls: dict) -> dict:
+        """Final scalars of a kind built on this one (none for the shear cell)."""
+        return {}
