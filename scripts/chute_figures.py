@@ -73,7 +73,7 @@ def plot_profiles(files: dict, study_dir: Path, path: Path) -> Path:
     base = load_case(ROOT / "cases" / "chute.toml")
     d = base.material.diameter
     for r, (beta, file) in sorted(files.items()):
-        ds = open_snapshots(study_dir / file)
+        ds = open_snapshots(study_dir / "points" / file)
         last = ds.isel(time=-1)
         y = ds.y.values / d
         for ax, name in zip(axes, ("nu", "vx", "T", "S", "theta"), strict=True):

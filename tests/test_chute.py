@@ -201,3 +201,22 @@ def test_chute_case_checks(override, words):
         load_case(CHUTE, override)
     assert words in str(err.value)
     assert "chute.toml" in str(err.value)
+
+
+def test_a_lid_that_carries_the_layer_is_reported(caplog):
+    """sigma_yy on the lid above LID_WARNING of the base's: a warning that the top is not
+    free; below it, none."""
+    from types import SimpleNamespace
+
+    from granular_fv.problems.chute import LID_WARNING, ChuteProblem
+
+    problem = ChuteProblem(load_case(CHUTE))
+    n = 10
+    sim = SimpleNamespace(engine=SimpleNamespace(
+        geometry=SimpleNamespace(y=(np.arange(n) + 0.5) * 0.1, dy=0.1), floor_mass=0.0))
+    fields = {"nu": np.full(n, 0.3), "vx": np.ones(n)}
+    for lid, warned in ((0.5 * LID_WARNING, False), (2 * LID_WARNING, True)):
+        caplog.clear()
+        out = problem.kind_scalars(sim, fields, {"normal_stress": np.array([100.0, 100 * lid])})
+        assert out["lid_pressure_fraction"] == pytest.approx(lid, rel=1e-12)
+        assert ("not a free surface" in caplog.text) == warned

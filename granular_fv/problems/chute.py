@@ -15,6 +15,7 @@ sqrt(g d) (the nominal rate is (g/d)^(1/2)).
 from __future__ import annotations
 
 import dataclasses
+import logging
 
 import numpy as np
 
@@ -40,9 +41,13 @@ NU_FLOOR = 1e-12
 #: Cells below this volume fraction are a near vacuum: the sweeps' convergence test leaves
 #: out their nu (docs/physics.md, "The free surface of a chute").
 NU_VACUUM = 1e-4
+#: Share of the weight on the lid above which a run warns that its top is not free.
+LID_WARNING = 0.01
 #: e-folding length of the initial volume fraction above the layer, in diameters.
 SURFACE_WIDTH_D = 1.0
 
+
+log = logging.getLogger(__name__)
 
 #: The final scalars a chute run adds to the fields' means and the walls' quantities
 #: (docs/user_guide.md, "Chute runs").
@@ -134,5 +139,10 @@ class ChuteProblem(ShearCellProblem):
                                 self.case.material.density)
         lid, base = walls["normal_stress"][1], walls["normal_stress"][0]
         out["lid_pressure_fraction"] = float(lid / base)  # sigma_yy on lid / on base
+        if out["lid_pressure_fraction"] > LID_WARNING:
+            log.warning("%s: the lid carries %.3g %% of the layer's weight (sigma_yy on the lid "
+                        "/ on the base): the layer fills its domain and its top is not a free "
+                        "surface; raise grid.height", self.case.source,
+                        100 * out["lid_pressure_fraction"])
         out["floor_mass_fraction"] = sim.engine.floor_mass / float(np.sum(fields["nu"]))
         return out
