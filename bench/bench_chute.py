@@ -48,7 +48,6 @@ def main() -> None:
               f"  wall {r['wall_s']:7.2f} s  steps {r['steps']:5d}  cut {r['rejected']:5d}  "
               f"sweeps {r['sweeps']:6d}  {r['ms_per_sweep']:.2f} ms/sweep", flush=True)
     write_results(RESULTS, out)
-    print(f"wrote {RESULTS}")
 
 
 if __name__ == "__main__":
