@@ -7,6 +7,8 @@ Layout::
     /time (nt,) [s]   /step (nt,)   /dt_next (nt,) [s] (the step size the run would take next)
     /fields/<name>    (nt,) 0D, (nt, ny) 1D, (nt, ny, nx) 2D; attrs units, long_name
     /walls/<name>     (nt, 2) at the (bottom, top) walls of cases with walls; attrs as above
+    /final            attrs: the final scalars of a finished run (with root attrs status,
+                      status_message; :meth:`SnapshotWriter.finish`)
 
 Files are written in HDF5 single-writer/multiple-reader (SWMR) mode and
 flushed after every snapshot: another process can read a file while the run
