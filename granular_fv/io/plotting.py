@@ -4,6 +4,7 @@ for a chute profiles against y/d with the start-up history."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import matplotlib
@@ -30,7 +31,7 @@ def plot_file(path, output=None) -> Path:
     if ds.sizes["time"] == 0:
         raise InputError(f"{path}: holds no snapshot yet (a run is writing it); plot it later")
     out = Path(output) if output else Path(path).with_suffix(".png")
-    if not out.suffix:  # matplotlib writes NAME.png then: name the file it writes
+    if not out.suffix and not os.path.lexists(out):  # matplotlib would write NAME.png
         out = out.with_name(out.name + ".png")
     out = output_file(out, ".png")
     case = json.loads(ds.attrs["case"])
