@@ -20,7 +20,7 @@ import logging
 import numpy as np
 
 from granular_fv.model.engine import SweepSettings
-from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX
+from granular_fv.numerics.fields import DPDY, ENGINE_FIELDS, NU, TEMP, VX
 from granular_fv.physics.chute import (
     bagnold_velocity,
     chute_diagnostics,
@@ -29,11 +29,7 @@ from granular_fv.physics.chute import (
 )
 from granular_fv.physics.closures import pressure, pressure_factor
 from granular_fv.problems.chute_monitor import ChuteMonitor
-from granular_fv.problems.shear_cell import (
-    ShearCellProblem,
-    gravity_vector,
-    prescribed_temperature,
-)
+from granular_fv.problems.shear_cell import ShearCellProblem, gravity_vector
 
 #: Smallest volume fraction of an iterate: the lid's cells are a near vacuum, where a Newton
 #: update can overshoot below zero (docs/physics.md, "The free surface").
@@ -114,11 +110,7 @@ class ChuteProblem(ShearCellProblem):
         m = case.material_model()
         q[TEMP] = -gravity_vector(case)[1] * above / pressure_factor(q[NU], m.restitution,
                                                                       m.nu_c)
-        if case.temperature.mode == "prescribed":
-            q[TEMP] = prescribed_temperature(case)
-        q[A_ROWS] = case.initial_orientation()[:, None]
-        q[DPDY] = engine.cell_pressure_gradient(q)
-        return q
+        return self.complete_state(q, engine)
 
     def field_scales(self) -> np.ndarray:
         """nu; velocities sqrt(g h); T: g d (T* = T/(g d) is O(1)); G: p/dy."""

@@ -94,9 +94,13 @@ class ShearCellProblem(Problem):
         q[VY] = 0.0
         t_scale = (case.material.diameter * case.shear_rate()) ** 2
         q[TEMP] = case.temperature.initial_tstar * t_scale * (1 - eps * wave)
-        if case.temperature.mode == "prescribed":
-            q[TEMP] = prescribed_temperature(case)
-        q[A_ROWS] = case.initial_orientation()[:, None]
+        return self.complete_state(q, engine)
+
+    def complete_state(self, q: np.ndarray, engine) -> np.ndarray:
+        """An initial state's T in prescribed mode, its A (the case's) and G from p."""
+        if self.case.temperature.mode == "prescribed":
+            q[TEMP] = prescribed_temperature(self.case)
+        q[A_ROWS] = self.case.initial_orientation()[:, None]
         q[DPDY] = engine.cell_pressure_gradient(q)
         return q
 
