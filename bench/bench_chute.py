@@ -13,13 +13,11 @@ Writes bench/results/chute.json.
 from __future__ import annotations
 
 import datetime
-import time
 from pathlib import Path
 
-from common import machine, write_results
+from common import machine, timed_run, write_results
 
 from granular_fv import load_case
-from granular_fv.workflows.run import simulation_from_case
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "chute.json"
@@ -28,14 +26,7 @@ RESULTS = ROOT / "bench" / "results" / "chute.json"
 def time_run(ny: int, start: str) -> dict:
     """One run of the bundled chute at ny cells from the given start."""
     case = load_case(ROOT / "cases" / "chute.toml", {"grid.ny": ny, "flow.start": start})
-    sim = simulation_from_case(case, quiet=True)
-    t0 = time.perf_counter()
-    status = sim.run(write_initial=False)
-    wall = time.perf_counter() - t0
-    sweeps = sum(h[2] for h in sim.history)
-    return {"ny": ny, "start": start, "status": status, "wall_s": wall, "steps": sim.step,
-            "rejected": sim.rejected, "sweeps": sweeps, "t_final_s": sim.time,
-            "ms_per_sweep": 1e3 * wall / max(sweeps, 1)}
+    return {"ny": ny, "start": start, **timed_run(case)}
 
 
 def main() -> None:

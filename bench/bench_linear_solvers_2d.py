@@ -367,6 +367,15 @@ def cell_major(n_cells: int) -> np.ndarray:
     return (np.arange(NF)[None, :] * n_cells + np.arange(n_cells)[:, None]).ravel()
 
 
+def scaled_system(A, b, params, n_cells: int):
+    """(A, b) as the solver sees them: block-Jacobi scaled when params["scaling"] is
+    "block", else as they are."""
+    if params["scaling"] == "block":
+        As, Dinv = block_jacobi_scaling(A, n_cells)
+        return As, Dinv @ b
+    return A, b
+
+
 def block_jacobi_scaling(A, n_cells: int):
     """Left scaling by the inverse of the 10x10 cell blocks: (D^-1 A, D^-1 as a sparse
     operator).  Every cell block of the scaled matrix is the identity."""
@@ -439,11 +448,7 @@ def run_ilu(A, b, x_ref, params, repeat, n_cells):
     box = {}
 
     def setup():
-        if params["scaling"] == "block":
-            As, Dinv = block_jacobi_scaling(A, n_cells)
-            bs = Dinv @ b
-        else:
-            As, bs = A, b
+        As, bs = scaled_system(A, b, params, n_cells)
         box.update(As=As.tocsc(), bs=bs,
                    ilu=sla.spilu(As.tocsc(), drop_tol=params["drop_tol"],
                                  fill_factor=params["fill_factor"],
@@ -496,11 +501,8 @@ def run_amg(A, b, x_ref, params, repeat, n_cells):
     box = {}
 
     def setup():
-        if params["scaling"] == "block":
-            As, Dinv = block_jacobi_scaling(A, n_cells)
-            bs = Dinv @ b
-        else:
-            As, bs = A.tocsr(), b
+        As, bs = scaled_system(A, b, params, n_cells)
+        As = As.tocsr()
         Ac = As[perm][:, perm].tocsr()
         options = _tuples(params.get("options", {}))
         if params["kind"] == "sa":

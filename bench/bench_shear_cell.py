@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import best_time, machine, write_results
+from common import best_time, machine, timed_run, write_results
 from scipy.sparse.linalg import splu
 
 from granular_fv import load_case
@@ -32,14 +32,7 @@ RESULTS = ROOT / "bench" / "results" / "shear_cell.json"
 
 def time_to_steady(case_name: str, ny: int = 200) -> dict:
     case = load_case(ROOT / "cases" / f"{case_name}.toml", {"grid.ny": ny})
-    sim = simulation_from_case(case, quiet=True)
-    t0 = time.perf_counter()
-    status = sim.run(write_initial=False)
-    wall = time.perf_counter() - t0
-    sweeps = sum(h[2] for h in sim.history)
-    return {"case": case_name, "ny": ny, "status": status, "wall_s": wall, "steps": sim.step,
-            "rejected": sim.rejected, "sweeps": sweeps, "t_final_s": sim.time,
-            "ms_per_sweep": 1e3 * wall / max(sweeps, 1)}
+    return {"case": case_name, "ny": ny, **timed_run(case)}
 
 
 def sweep_costs(ny: int, assembly: str = "block") -> dict:

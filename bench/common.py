@@ -25,6 +25,20 @@ def best_time(func, repeat: int) -> float:
     return min(times)
 
 
+def timed_run(case) -> dict:
+    """Run a case from its initial state without snapshot output: its status, wall time,
+    steps (and steps cut), sweeps of the accepted steps and the time per sweep."""
+    from granular_fv.workflows.run import simulation_from_case
+
+    sim = simulation_from_case(case, quiet=True)
+    start = time.perf_counter()
+    status = sim.run(write_initial=False)
+    wall = time.perf_counter() - start
+    sweeps = sum(h[2] for h in sim.history)
+    return {"status": status, "wall_s": wall, "steps": sim.step, "rejected": sim.rejected,
+            "sweeps": sweeps, "t_final_s": sim.time, "ms_per_sweep": 1e3 * wall / max(sweeps, 1)}
+
+
 def machine() -> dict:
     """The machine, the versions and the load a measurement was made with."""
     return {"platform": platform.platform(),
