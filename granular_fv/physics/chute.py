@@ -70,6 +70,12 @@ def bagnold_velocity(y, depth: float, nu: float, beta_deg: float, gravity: float
     return 2.0 / 3.0 * c * (depth**1.5 - below**1.5)
 
 
+def depth_averaged_velocity(nu, vx) -> float:
+    """U = int nu v_x dy / int nu dy, the mass-weighted mean velocity, on a uniform grid
+    [m/s]."""
+    return float(np.sum(nu * vx) / np.sum(nu))
+
+
 def chute_diagnostics(y: np.ndarray, dy: float, nu, vx, density: float) -> dict[str, float]:
     """Depth-integrated quantities of a chute profile (docs/physics.md, "Chute diagnostics").
 
@@ -84,7 +90,7 @@ def chute_diagnostics(y: np.ndarray, dy: float, nu, vx, density: float) -> dict[
     mean_nu = float(np.sum(nu * nu) * dy / mass)
     depth = mass / mean_nu
     return {"holdup": density * mass, "mean_nu": mean_nu, "flow_depth": depth,
-            "mean_velocity": float(np.sum(nu * vx) * dy / mass),
+            "mean_velocity": depth_averaged_velocity(nu, vx),
             "surface_velocity": float(np.interp(depth, y, vx)),
             "mass_flux": density * float(np.sum(nu * vx) * dy),
             "kinetic_energy": 0.5 * density * float(np.sum(nu * vx**2) * dy)}

@@ -20,7 +20,7 @@ import logging
 import numpy as np
 
 from granular_fv.model.engine import SweepSettings
-from granular_fv.numerics.fields import DPDY, ENGINE_FIELDS, NU, TEMP, VX
+from granular_fv.numerics.fields import DPDY, ENGINE_FIELDS, NU, TEMP, VX, VY
 from granular_fv.physics.chute import (
     bagnold_velocity,
     chute_diagnostics,
@@ -118,7 +118,7 @@ class ChuteProblem(ShearCellProblem):
         g, d = case.gravity.magnitude, case.material.diameter
         s = np.ones(len(ENGINE_FIELDS))
         s[NU] = case.flow.nu
-        s[VX] = s[1 + VX] = np.sqrt(g * self.depth)
+        s[VX] = s[VY] = np.sqrt(g * self.depth)
         s[TEMP] = g * d
         dy = case.grid.height / case.grid.ny
         s[DPDY] = pressure(case.flow.nu, s[TEMP], case.material_model()) / dy

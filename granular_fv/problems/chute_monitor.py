@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from granular_fv.numerics.fields import NU, VX
+from granular_fv.physics.chute import depth_averaged_velocity
 
 #: nu_c - nu_max below which a decelerating layer is jamming.
 JAM_MARGIN = 0.01
@@ -38,11 +39,6 @@ MIN_SAMPLES = 10
 PERSISTENCE = 0.5
 #: Smallest acceleration (in units of g sin beta) reported as accelerating or decelerating.
 MIN_ACCELERATION = 1e-3
-
-
-def depth_averaged_velocity(q: np.ndarray) -> float:
-    """U = int nu v_x dy / int nu dy on a uniform grid [m/s]."""
-    return float(np.sum(q[NU] * q[VX]) / np.sum(q[NU]))
 
 
 def _slope(t: np.ndarray, u: np.ndarray) -> float:
@@ -65,17 +61,18 @@ class ChuteMonitor:
 
     def __call__(self, sim) -> str | None:
         q = np.asarray(sim.model.state)
-        u = depth_averaged_velocity(q)
+        u = depth_averaged_velocity(q[NU], q[VX])
         self.times.append(sim.time)
         self.velocities.append(u)
         self.peak = max(self.peak, abs(u))
         falling = len(self.velocities) > 1 and u < self.velocities[-2]
         nu_max = float(np.max(q[NU]))
         if falling and (nu_max > self.nu_c - JAM_MARGIN or abs(u) < STOP_FRACTION * self.peak):
-            return self._stop("stopping", u, sim.time,
-                              f"the layer is stopping at t = {sim.time:.4g} s: nu reaches "
-                              f"{nu_max:.4f} (nu_c = {self.nu_c:g}) and U = {u:.4g} m/s "
-                              f"(peak {self.peak:.4g} m/s) is falling")
+            self._record_rate(u, sim.time)
+            self.message = (f"the layer is stopping at t = {sim.time:.4g} s: nu reaches "
+                            f"{nu_max:.4f} (nu_c = {self.nu_c:g}) and U = {u:.4g} m/s "
+                            f"(peak {self.peak:.4g} m/s) is falling")
+            return "stopping"
         return self._trend(u, sim.time)
 
     def _trend(self, u: float, now: float) -> str | None:
@@ -89,23 +86,26 @@ class ChuteMonitor:
         half = len(t) // 2
         first, second = _slope(t[:half + 1], v[:half + 1]), _slope(t[half:], v[half:])
         if np.all(steps > 0) and second >= max(PERSISTENCE * first, self.min_acceleration):
-            return self._stop("accelerating", u, now,
-                              f"the flow is accelerating at t = {now:.4g} s: U = {u:.4g} m/s "
-                              f"grows at {second:.3g} m/s^2 (growth rate "
-                              f"{second / u:.3g} 1/s) over the last {self.window:.3g} s")
+            rate = self._record_rate(u, now)
+            self.message = (f"the flow is accelerating at t = {now:.4g} s: U = {u:.4g} m/s "
+                            f"grows at {rate:.3g} m/s^2 (growth rate {rate / u:.3g} 1/s) over "
+                            f"the last {self.window:.3g} s")
+            return "accelerating"
         if np.all(steps < 0) and u < 0.5 * self.peak \
                 and -second >= max(-PERSISTENCE * first, self.min_acceleration):
-            return self._stop("decelerating", u, now,
-                              f"the flow is decelerating at t = {now:.4g} s: U = {u:.4g} m/s "
-                              f"(peak {self.peak:.4g} m/s) falls at {-second:.3g} m/s^2 over "
-                              f"the last {self.window:.3g} s")
+            rate = self._record_rate(u, now)
+            self.message = (f"the flow is decelerating at t = {now:.4g} s: U = {u:.4g} m/s "
+                            f"(peak {self.peak:.4g} m/s) falls at {-rate:.3g} m/s^2 over the "
+                            f"last {self.window:.3g} s")
+            return "decelerating"
         return None
 
-    def _stop(self, status: str, u: float, now: float, message: str) -> str:
+    def _record_rate(self, u: float, now: float) -> float:
+        """Record the final scalars of a stop: the acceleration, the least-squares dU/dt
+        over the window [m/s^2], and the growth rate (dU/dt)/U [1/s]; returns the former."""
         t, v = np.array(self.times), np.array(self.velocities)
         recent = t >= now - self.window
         acceleration = _slope(t[recent], v[recent])
         self.scalars = {"acceleration": acceleration,
                         "growth_rate": acceleration / u if u else float("nan")}
-        self.message = message
-        return status
+        return acceleration
