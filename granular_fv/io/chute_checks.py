@@ -21,12 +21,13 @@ def check_free_surface(c, name_of) -> None:
     for side in BOUNDARY_SIDES:
         b, name = c.boundary(side), name_of(("boundaries", side, "type"),
                                               f"boundaries.{side}.type")
-        surface = b.type == "free_surface"
-        if surface != (c.kind == "chute" and side == "top"):
+        surface, chute_top = b.type == "free_surface", c.kind == "chute" and side == "top"
+        if surface and not chute_top:
             raise CaseError(f"{src}: key {name} = {b.type!r}: type \"free_surface\" is the top "
                             f"of a chute and only that; a chute's base is \"no_slip\" or "
-                            f"\"johnson_jackson\"" if surface or c.kind != "chute" else
-                            f"{src}: key {name} = {b.type!r}: the top of a chute must be "
+                            f"\"johnson_jackson\"")
+        if chute_top and not surface:
+            raise CaseError(f"{src}: key {name} = {b.type!r}: the top of a chute must be "
                             f"\"free_surface\"")
         if surface and b.temperature != "adiabatic":
             raise CaseError(f"{src}: key boundaries.top.temperature = {b.temperature!r}: no "

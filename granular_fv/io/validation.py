@@ -319,7 +319,7 @@ def _cross_checks(c: Case, data: _Input) -> None:
                 c.material.aspect_ratio) != 0.0:
         raise CaseError(f"{src}: key orientation.psi = 0.0: without collisional randomisation "
                         f"aligning grains have no steady orientation (A tends to a degenerate "
-                        f"tensor), must be in (0, 1e+10] with run.method = \"steady\"")
+                        f"tensor), must be in (0, {MAX_PSI:g}] with run.method = \"steady\"")
     _check_orientation_key(src, "orientation.initial", c.orientation.initial)
     for side in BOUNDARY_SIDES:
         name = f"boundaries.{side}.wall_orientation"
