@@ -126,7 +126,8 @@ def _run_locked(case: Case, path: Path, lock: FileLock, restart: bool, quiet: bo
             w.write(0.0, 0, 0.0, direct)
             w.finish("steady_solve", "", final)
         return RunResult(path, "steady_solve", 0.0, 0, final)
-    cells = int(np.prod([len(v) for v in problem.grid.values()])) if problem.grid else 0
+    grid = problem.grid
+    cells = int(np.prod([len(v) for v in grid.values()])) if grid else 0
     if not quiet and case.output.progress > 0 and cells >= ANNOUNCED_CELLS:
         note(f"{path}: setting up {case.kind} on {cells} cells")  # seconds before step 1
     sim = simulation_from_case(case, quiet=quiet)
