@@ -183,9 +183,10 @@ class FlowSection:
     start: str = key("bagnold", choices=("bagnold", "rest"),
                      doc="chute: start from the local-balance (Bagnold) profile at the core "
                          "volume fraction of the slope, or from rest")
-    layer_depth: float = key(30.0, low=0.0, low_open=True, unit="d",
+    layer_depth: float = key(30.0, low=0.0, low_open=True, high=1e9, unit="d",
                              doc="chute: depth of the layer at rest, in particle diameters; "
-                                 "its hold-up is rho_p nu layer_depth d")
+                                 "its hold-up is rho_p nu layer_depth d (at most 1e9 d: "
+                                 "grid.height <= 100 m over d >= 0.1 um)")
 
 
 @dataclass(frozen=True)
