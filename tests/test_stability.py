@@ -194,6 +194,7 @@ def test_large_k_diffusive_asymptotics():
         assert np.all((3.5 < errors[0] / errors[1]) & (errors[0] / errors[1] < 4.5)), errors
         assert np.all((3.5 < errors[1] / errors[2]) & (errors[1] / errors[2] < 4.5)), errors
     m, nu, closure = POINTS["prolate"]
+    base = stability.homogeneous_state(m, ORIENTATION, nu, SHEAR_RATE, closure)
     d_a = 1e-4  # m^2/s
     k = 50.0 / m.diameter
     sigma = stability.growth_rates(m, ORIENTATION, nu, SHEAR_RATE, k, closure, base,
