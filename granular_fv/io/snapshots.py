@@ -43,6 +43,7 @@ from granular_fv.io.snapshot_fields import (  # noqa: F401 (the layout's names, 
     WALLS,
     FieldSpec,
 )
+from granular_fv.io.xdmf import XdmfCompanion
 from granular_fv.version import __version__
 
 log = logging.getLogger(__name__)
@@ -69,6 +70,8 @@ class SnapshotWriter:
         self.path = Path(path)
         self.specs = tuple(fields)
         self.wall_specs = tuple(walls)
+        # 2D files: the XDMF companion beside the file (a user's .xmf there is refused)
+        self.companion = XdmfCompanion(self.path) if {"x", "y"} <= set(grid) else None
         self.own_lock = lock is None
         self.lock = FileLock(lock_path(self.path), self.path).acquire() if lock is None else lock
         try:
@@ -83,6 +86,8 @@ class SnapshotWriter:
             self._drop()
             raise InputError(f"{self.path}: cannot write it ({_one_line(err)})") from None
         self.count = int(self.file["time"].shape[0])
+        if self.companion and self.count:
+            self.companion.update(self.file, self.count)
 
     def _create(self, case_json, grid):
         f = self.file
@@ -141,6 +146,8 @@ class SnapshotWriter:
                              f"({_one_line(err)}); the file holds the snapshots before it") \
                 from None
         self.count = n + 1
+        if self.companion:
+            self.companion.update(self.file, self.count)
 
     def finish(self, status: str, message: str, final: Mapping[str, float]) -> None:
         """Record how the run ended: root attributes ``status`` and ``status_message``, and

@@ -14,6 +14,7 @@ from granular_fv.io.locks import FileLock, lock_path
 from granular_fv.io.outputs import output_file
 from granular_fv.io.progress import note
 from granular_fv.io.snapshots import SnapshotFileError, SnapshotWriter, read_last
+from granular_fv.io.xdmf import check_companion
 from granular_fv.problems import problem_for
 from granular_fv.problems.base import field_means
 from granular_fv.workflows.simulation import Schedule, Simulation
@@ -115,6 +116,8 @@ def run(case: Case, output=None, *, overwrite: bool = False, restart: bool = Fal
 
 def _run_locked(case: Case, path: Path, lock: FileLock, restart: bool, quiet: bool):
     problem = problem_for(case)
+    if {"x", "y"} <= set(problem.grid or {}):  # a user's .xmf in the way, before the set-up
+        check_companion(path)
     direct = problem.direct_solution(path)
     if restart and (direct is not None or read_last(path)["dt_next"] <= 0):
         raise InputError(f"{path}: a direct steady solve (run.method = \"steady\") is not a "
