@@ -1,5 +1,6 @@
-"""Figures from snapshot files: time histories (0D), profiles and histories (1D), and
-for a chute profiles against y/d with the start-up history."""
+"""Figures from snapshot files: time histories (0D), profiles and histories (1D), for a
+chute profiles against y/d with the start-up history, and maps with the perturbation growth
+(2D, :mod:`granular_fv.io.plotting2d`)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ import numpy as np  # noqa: E402
 
 from granular_fv.errors import InputError  # noqa: E402
 from granular_fv.io.outputs import output_file  # noqa: E402
+from granular_fv.io.plotting2d import MAX_TIMES, figure_2d  # noqa: E402
 from granular_fv.io.snapshots import open_snapshots  # noqa: E402
 from granular_fv.physics.chute import chute_diagnostics  # noqa: E402
 
@@ -25,16 +27,27 @@ PROFILES_1D = (("nu", "ν"), ("vx", "v_x [m/s]"), ("T", "T [m²/s²]"), ("S", "S
                ("theta", "θ [deg]"), ("tau_over_p", "τ / p"))
 
 
-def plot_file(path, output=None) -> Path:
-    """Write the standard figure of a snapshot file; returns the PNG path."""
+def plot_file(path, output=None, times=None) -> Path:
+    """Write the standard figure of a snapshot file; returns the PNG path.  ``times`` [s]:
+    2D files only, the maps are drawn at the snapshots nearest to them (default: the
+    first, middle and last)."""
     ds = open_snapshots(path)  # a damaged file raises SnapshotFileError (exit 2)
     if ds.sizes["time"] == 0:
         raise InputError(f"{path}: holds no snapshot yet (a run is writing it); plot it later")
+    if times is not None and "x" not in ds.dims:
+        raise InputError(f"{path}: --times chooses the maps of 2D files; this file is "
+                         f"{'1D' if 'y' in ds.dims else '0D'} (its figure shows every time)")
+    if times is not None and not 0 < len(times) <= MAX_TIMES:
+        raise InputError(f"--times: give 1 to {MAX_TIMES} times, not {len(times)}")
     out = Path(output) if output else Path(path).with_suffix(".png")
     if not out.suffix and not os.path.lexists(out):  # matplotlib would write NAME.png
         out = out.with_name(out.name + ".png")
     out = output_file(out, ".png")
     case = json.loads(ds.attrs["case"])
+    if "x" in ds.dims:
+        fig = figure_2d(ds, times, f"{Path(path).name}: {ds.sizes['time']} snapshots, "
+                                   f"t = {float(ds.time[0]):.4g} to {float(ds.time[-1]):.4g} s")
+        return _save(fig, out)
     if case["case"]["kind"] == "chute":
         fig = _chute(ds, case)
     elif "y" in ds.dims:
@@ -43,8 +56,14 @@ def plot_file(path, output=None) -> Path:
         fig = _histories(ds)
     fig.suptitle(f"{Path(path).name}: t = {float(ds.time[-1]):.4g} s")
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    return _save(fig, out)
+
+
+def _save(fig, out: Path) -> Path:
+    try:
+        fig.savefig(out, dpi=110)
+    finally:
+        plt.close(fig)
     return out
 
 

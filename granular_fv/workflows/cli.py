@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import os
 import re
 import sys
@@ -60,10 +61,27 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def parse_times(text: str) -> tuple[float, ...]:
+    """The times of ``--times T1,T2,...`` [s]: finite, non-negative numbers; InputError
+    otherwise."""
+    times = []
+    for item in text.split(","):
+        try:
+            t = float(item)
+        except ValueError:
+            t = float("nan")
+        if not (math.isfinite(t) and t >= 0):
+            raise InputError(f"--times {show(text)}: {show(item.strip())} is not a time; give "
+                             f"comma-separated times in s (finite, >= 0), e.g. 0,0.5,1")
+        times.append(t)
+    return tuple(times)
+
+
 def _cmd_plot(args) -> int:
     from granular_fv.io.plotting import plot_file
 
-    out = plot_file(args.file, args.output)
+    times = None if args.times is None else parse_times(args.times)
+    out = plot_file(args.file, args.output, times)
     print(out)
     return 0
 
@@ -147,6 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="plot a snapshot file to PNG")
     pl.add_argument("file")
     pl.add_argument("-o", "--output", help="figure file (default: FILE stem + .png)")
+    pl.add_argument("--times", metavar="T1,T2,...",
+                    help="2D files: draw the maps at the snapshots nearest to these times "
+                         "[s] (default: the first, middle and last)")
     pl.set_defaults(func=_cmd_plot)
 
     k = sub.add_parser("keys", help="list every case key with default and range")
