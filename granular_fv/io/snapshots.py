@@ -10,6 +10,8 @@ Layout::
     /final            attrs: the final scalars of a finished run (with root attrs status,
                       status_message; :meth:`SnapshotWriter.finish`)
 
+A 2D file has the XDMF companion ``OUT.xmf`` beside it (:mod:`granular_fv.io.xdmf`).
+
 Files are written in HDF5 single-writer/multiple-reader (SWMR) mode and
 flushed after every snapshot: another process can read a file while the run
 writes it, and a run killed at any moment leaves a file that is readable up
