@@ -19,7 +19,7 @@ from granular_fv.errors import InputError
 from granular_fv.io.case import load_case
 from granular_fv.io.locks import FlagsClearedView, superblock
 from granular_fv.io.snapshots import SnapshotWriter, open_snapshots
-from granular_fv.io.xdmf import MARKER, check_companion, companion_path
+from granular_fv.io.xdmf import MARKER, check_companion, companion_path, xdmf_text
 
 TIMES = (0.0, 0.25, 0.75, 1.5)
 NY, NX = 6, 8
@@ -135,6 +135,8 @@ def test_companion_follows_every_snapshot(tmp_path):
             grids = ET.parse(companion_path(path)).getroot().findall("Domain/Grid/Grid")
             assert len(grids) == k + 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["live.h5", "live.xmf"]  # no temp
+    with h5py.File(path, "r") as f:  # grid by grid as the run went: as if made at the end
+        assert companion_path(path).read_text() == xdmf_text(f, "live.h5")
 
 
 def _killed_writer(path, times):

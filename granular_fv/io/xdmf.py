@@ -96,52 +96,70 @@ def _attr_float(f: h5py.File, name: str) -> float | None:
     return None if value is None else float(value)
 
 
+#: Stands for the number of snapshots in the text of each grid, filled in when written.
+_NT = "@NT@"
+
+
+class _Layout:
+    """What every grid of a file's companion shares: mesh, fields, the HDF5 file's name."""
+
+    def __init__(self, f: h5py.File, h5_name: str):
+        x, y = f["grid"]["x"][:], f["grid"]["y"][:]
+        dx = uniform_spacing(x, _attr_float(f, "length"))
+        dy = uniform_spacing(y, _attr_float(f, "height"))
+        self.ny, self.nx = len(y), len(x)
+        self.fields = [name for name, ds in f["fields"].items() if ds.ndim == 3]
+        self.source = escape(h5_name)
+        self.topology = (
+            f'<Topology TopologyType="3DCoRectMesh" Dimensions="2 {self.ny + 1} '
+            f'{self.nx + 1}"/>\n<Geometry GeometryType="ORIGIN_DXDYDZ">'
+            f'\n <DataItem Dimensions="3" Format="XML">0 0 0</DataItem>'
+            f'\n <DataItem Dimensions="3" Format="XML">{min(dx, dy)!r} {dy!r} {dx!r}'
+            f'</DataItem>\n</Geometry>')
+
+    def slab(self, name: str, k: int) -> str:
+        """Snapshot k of /fields/<name>: the HyperSlab [k, :, :] of the (nt, ny, nx) array."""
+        ny, nx = self.ny, self.nx
+        return (f'<DataItem ItemType="HyperSlab" Dimensions="1 {ny} {nx}">'
+                f'\n  <DataItem Dimensions="3 3" Format="XML">{k} 0 0  1 1 1  1 {ny} {nx}'
+                f'</DataItem>'
+                f'\n  <DataItem Dimensions="{_NT} {ny} {nx}" NumberType="Float" Precision="8"'
+                f' Format="HDF">{self.source}:/fields/{escape(name)}</DataItem>\n </DataItem>')
+
+    def grid(self, k: int, time: float) -> str:
+        """The grid of snapshot k at ``time`` [s]."""
+        parts = [f'<Grid Name="t{k}" GridType="Uniform">', f'<Time Value="{time!r}"/>',
+                 self.topology]
+        for name in self.fields:
+            parts.append(f'<Attribute Name={quoteattr(name)} AttributeType="Scalar" '
+                         f'Center="Cell">\n {self.slab(name, k)}\n</Attribute>')
+        if "vx" in self.fields and "vy" in self.fields:
+            parts.append(f'<Attribute Name="velocity" AttributeType="Vector" Center="Cell">'
+                         f'\n<DataItem ItemType="Function" Function="JOIN($0, $1, 0 * $0)" '
+                         f'Dimensions="1 {self.ny} {self.nx} 3">\n {self.slab("vx", k)}'
+                         f'\n {self.slab("vy", k)}\n</DataItem>\n</Attribute>')
+        parts.append("</Grid>")
+        return "\n".join(parts)
+
+    def document(self, grids: list[str], count: int) -> str:
+        """The companion of the first ``count`` snapshots from the texts of their grids."""
+        body = "\n".join(grids[:count]).replace(_NT, str(count))
+        return (f'<?xml version="1.0" ?>\n'
+                f'<!-- {MARKER} of {self.source.replace("--", "- -")}: rewritten after '
+                f'every snapshot; edits are lost -->\n'
+                f'<Xdmf Version="2.0">\n<Domain>\n'
+                f'<Grid Name="snapshots" GridType="Collection" CollectionType="Temporal">\n'
+                + body + "\n</Grid>\n</Domain>\n</Xdmf>\n")
+
+
 def xdmf_text(f: h5py.File, h5_name: str, count: int | None = None) -> str:
     """The companion of the open 2D snapshot file ``f`` (stored as ``h5_name``, a path
     relative to the companion's directory), for its first ``count`` snapshots (default:
     all that its time axis holds)."""
-    x, y = f["grid"]["x"][:], f["grid"]["y"][:]
-    dx = uniform_spacing(x, _attr_float(f, "length"))
-    dy = uniform_spacing(y, _attr_float(f, "height"))
+    layout = _Layout(f, h5_name)
     n = f["time"].shape[0] if count is None else count
-    times = f["time"][:n]
-    fields = {name: ds.shape for name, ds in f["fields"].items() if ds.ndim == 3}
-    ny, nx = len(y), len(x)
-    topology = (f'<Topology TopologyType="3DCoRectMesh" Dimensions="2 {ny + 1} {nx + 1}"/>'
-                f'\n<Geometry GeometryType="ORIGIN_DXDYDZ">'
-                f'\n <DataItem Dimensions="3" Format="XML">0 0 0</DataItem>'
-                f'\n <DataItem Dimensions="3" Format="XML">{min(dx, dy)!r} {dy!r} {dx!r}'
-                f'</DataItem>\n</Geometry>')
-    source = escape(h5_name)
-
-    def slab(name: str, k: int) -> str:
-        nt = fields[name][0]
-        return (f'<DataItem ItemType="HyperSlab" Dimensions="1 {ny} {nx}">'
-                f'\n  <DataItem Dimensions="3 3" Format="XML">{k} 0 0  1 1 1  1 {ny} {nx}'
-                f'</DataItem>'
-                f'\n  <DataItem Dimensions="{nt} {ny} {nx}" NumberType="Float" Precision="8"'
-                f' Format="HDF">{source}:/fields/{escape(name)}</DataItem>\n </DataItem>')
-
-    grids = []
-    for k, t in enumerate(times):
-        parts = [f'<Grid Name="t{k}" GridType="Uniform">', f'<Time Value="{float(t)!r}"/>',
-                 topology]
-        for name in fields:
-            parts.append(f'<Attribute Name={quoteattr(name)} AttributeType="Scalar" '
-                         f'Center="Cell">\n {slab(name, k)}\n</Attribute>')
-        if "vx" in fields and "vy" in fields:
-            parts.append(f'<Attribute Name="velocity" AttributeType="Vector" Center="Cell">'
-                         f'\n<DataItem ItemType="Function" Function="JOIN($0, $1, 0 * $0)" '
-                         f'Dimensions="1 {ny} {nx} 3">\n {slab("vx", k)}\n {slab("vy", k)}'
-                         f'\n</DataItem>\n</Attribute>')
-        parts.append("</Grid>")
-        grids.append("\n".join(parts))
-    return (f'<?xml version="1.0" ?>\n'
-            f'<!-- {MARKER} of {escape(h5_name).replace("--", "- -")}: rewritten after '
-            f'every snapshot; edits are lost -->\n'
-            f'<Xdmf Version="2.0">\n<Domain>\n'
-            f'<Grid Name="snapshots" GridType="Collection" CollectionType="Temporal">\n'
-            + "\n".join(grids) + "\n</Grid>\n</Domain>\n</Xdmf>\n")
+    return layout.document([layout.grid(k, float(t)) for k, t in enumerate(f["time"][:n])],
+                           n)
 
 
 def write_atomically(path: Path, text: str) -> None:
@@ -165,14 +183,21 @@ class XdmfCompanion:
         self.h5_path = Path(h5_path)
         self.path = check_companion(self.h5_path)
         self.failed = False  # a write failed (logged once)
+        self._layout: _Layout | None = None
+        self._grids: list[str] = []  # the text of each snapshot's grid, made once
 
     def update(self, f: h5py.File, count: int) -> None:
-        """Rewrite the companion for the first ``count`` snapshots of the open file ``f``.
-        A companion that cannot be written is logged (once) and the run goes on: the
-        snapshots themselves are on disk."""
+        """Rewrite the companion for the first ``count`` snapshots of the open file ``f``
+        (the grids of snapshots already described are kept, not remade).  A companion that
+        cannot be written is logged (once) and the run goes on: the snapshots themselves
+        are on disk."""
         try:
-            text = xdmf_text(f, self.h5_path.name, count)
-            write_atomically(self.path, text)
+            if self._layout is None:
+                self._layout = _Layout(f, self.h5_path.name)
+            done = len(self._grids)
+            for k, t in enumerate(f["time"][done:count], start=done):
+                self._grids.append(self._layout.grid(k, float(t)))
+            write_atomically(self.path, self._layout.document(self._grids, count))
         except (OSError, ValueError) as err:
             if not self.failed:
                 log.error("%s: cannot write the XDMF companion of %s (%s); the snapshots are "
