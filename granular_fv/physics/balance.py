@@ -122,3 +122,58 @@ def conserved_weights(q, m: Material) -> np.ndarray:
     w[VX] = w[VY] = m.density * q[NU]
     w[TEMP] = 1.5 * m.density * q[NU]
     return w
+
+
+# --- states that depend on x and y (x-periodic 2D meshes) ---------------------------
+
+def velocity_gradient_2d(dqx, dqy) -> np.ndarray:
+    """L (..., 3, 3) of a state depending on x and y: L_ij = dv_i/dx_j."""
+    dqx, dqy = np.asarray(dqx, dtype=float), np.asarray(dqy, dtype=float)
+    grad = np.zeros(dqx.shape[1:] + (3, 3))
+    grad[..., 0, 0], grad[..., 0, 1] = dqx[VX], dqy[VX]
+    grad[..., 1, 0], grad[..., 1, 1] = dqx[VY], dqy[VY]
+    return grad
+
+
+def fluxes_2d(q, dqx, dqy, m: Material, extensions: Extensions = Extensions()) -> np.ndarray:
+    """The fluxes along x and along y (2, 8, ...), rows as in :func:`y_fluxes`:
+    sigma_xj, sigma_yj, kappa dT/dx_j [+ mu dnu/dx_j], D_A dA/dx_j for j = x, y."""
+    sigma = state_stress(q, velocity_gradient_2d(dqx, dqy), m)
+    kappa = closures.conductivity(q[NU], q[TEMP], m)
+    out = []
+    for axis, dq in enumerate((np.asarray(dqx, float), np.asarray(dqy, float))):
+        heat = kappa * dq[TEMP]
+        if extensions.density_gradient_flux:
+            heat = heat + closures.density_gradient_heat_coefficient(q[NU], q[TEMP], m) * dq[NU]
+        out.append(np.concatenate([[sigma[..., 0, axis], sigma[..., 1, axis], heat],
+                                   extensions.orientation_diffusivity * dq[A_ROWS]]))
+    return np.array(out)
+
+
+def rates_2d(q, dqx, dqy, flux_divergence, m: Material, orientation: OrientationParameters,
+             gravity=(0.0, 0.0), energy_closure: EnergyClosure = SPHERE) -> np.ndarray:
+    """d q/dt (9, ...) of the balance laws at states depending on x and y, as
+    :func:`rates` with the convective derivative v . grad, the full L, and
+    ``flux_divergence`` the divergence d/dx_j of :func:`fluxes_2d` (8, ...)."""
+    q = np.asarray(q, dtype=float)
+    dqx, dqy = np.asarray(dqx, dtype=float), np.asarray(dqy, dtype=float)
+    dflux = np.broadcast_to(np.asarray(flux_divergence, dtype=float), (8,) + q.shape[1:])
+    nu, vx, vy, temp, rho = q[NU], q[VX], q[VY], q[TEMP], m.density
+    grad = velocity_gradient_2d(dqx, dqy)
+    advection = vx * dqx + vy * dqy  # v . grad of every field
+    a = unpack_orientation(np.moveaxis(q[A_ROWS], 0, -1))
+    phi = orientation.alignment(m.aspect_ratio, nu)
+    if np.ndim(phi):
+        phi = np.asarray(phi)[..., None, None]
+    psi = orientation.relaxation(nu, m.aspect_ratio)
+    out = np.empty(q.shape)
+    out[NU] = -(advection[NU] + nu * (dqx[VX] + dqy[VY]))
+    out[VX] = -advection[VX] - dflux[FLUX_SIGMA_XY] / (rho * nu) + gravity[0]
+    out[VY] = -advection[VY] - dflux[FLUX_SIGMA_YY] / (rho * nu) + gravity[1]
+    out[TEMP] = -advection[TEMP] + (dflux[FLUX_HEAT]
+                                    + fluctuation_energy_source(q, grad, m, energy_closure)) / (
+        1.5 * rho * nu)
+    rate = orientation_rate(a, grad, temp, m.diameter, phi, psi)
+    out[A_ROWS] = (-advection[A_ROWS] + np.moveaxis(pack_orientation(rate), -1, 0)
+                   + dflux[FLUX_ORIENTATION])
+    return out

@@ -1,0 +1,224 @@
+"""The finite-volume engine on x-periodic 2D meshes: 1D columns coupled by the x terms.
+
+Each sweep linearises the discrete equations about the iterate q0 and solves
+one sparse system for all nine fields and G in every cell
+(docs/numerics.md, "2D meshes"):
+
+* the y part, column by column, is exactly the 1D engine's
+  (:class:`~granular_fv.model.engine.Engine`: its walls, its pressure
+  smoothing and G, its Newton couplings); each column's coefficient arrays
+  become one block of the matrix through FiPy's block term;
+* the x part is the residual X of :mod:`~granular_fv.model.cross_terms` (x
+  fluxes, x convection, the cross-derivative stresses and the full velocity
+  gradient in the local terms) with its Jacobian from coloured differences.
+
+The matrix is ``dx M + V J_X`` (M the columns' FiPy matrices, V = dx dy the cell
+volume), the right-hand side keeps the residual at q0 exactly (deferred
+correction), so a converged sweep solves the nonlinear 2D equations.  Mass is
+restored from the exact conservation law over the whole periodic box.
+A state uniform in x has X = 0 and gives the 1D engine's steps column by column.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+import numpy as np
+import scipy.sparse
+import scipy.sparse.linalg
+
+from granular_fv.model.cross_terms import Base, CrossTerms
+from granular_fv.model.engine import CHANGE_FRACTION, UPDATE_FLOOR, Engine
+from granular_fv.numerics.fields import DPDY, NF, NU
+from granular_fv.numerics.geometry2d import Geometry2D, periodic_colouring
+from granular_fv.numerics.sparse_solver import ReusedFactorisation
+
+log = logging.getLogger(__name__)
+
+#: Relative step of the coloured differences of X (times each field's scale).
+DIFFERENCE_STEP = 1e-7
+#: Fields X depends on through the pressure (nu, T): their stencil reaches two cells in x.
+WIDE_FIELDS = (NU, 3)
+
+
+class Engine2D:
+    """Coupled implicit system for the nine fields and G on an x-periodic 2D mesh.
+
+    ``column`` is a 1D :class:`~granular_fv.model.engine.Engine` of ny cells (its
+    walls, closures and settings are those of every column); ``source(t, x, y)``
+    an extra volumetric source (NF, ny, nx) (manufactured solutions).
+    """
+
+    def __init__(self, column: Engine, nx: int, length: float,
+                 source: Callable[[float, np.ndarray, np.ndarray], np.ndarray] | None = None):
+        if column.source is not None:
+            raise ValueError("give the 2D source to Engine2D, not to its column engine")
+        self.column = column
+        g1 = column.geometry
+        self.geometry = g = Geometry2D(nx, g1.n, length, g1.height)
+        self.material = column.material
+        self.orientation = column.orientation
+        self.energy_closure = column.energy_closure
+        self.boundaries = column.boundaries
+        self.sweep_settings = column.sweep_settings
+        self.source = source
+        self.cross = CrossTerms(g, column.material, column.phi, column.sweep_settings.smoothing,
+                                column.sweep_settings.upwind_mass,
+                                column.orientation_diffusivity, column.density_gradient_flux)
+        wide = periodic_colouring(nx, g.ny, 2)
+        narrow = periodic_colouring(nx, g.ny, 1)
+        self.colourings = [None if f == DPDY else (wide if f in WIDE_FIELDS else narrow)
+                           for f in range(NF)]
+        # the columns' unknowns in block order: column i, field f, row j
+        f_idx, j_idx, i_idx = np.meshgrid(np.arange(NF), np.arange(g.ny), np.arange(nx),
+                                          indexing="ij")
+        self._block_index = (i_idx * NF * g.ny + f_idx * g.ny + j_idx).reshape(NF, g.n)
+        self.q = np.zeros((NF, g.n))
+        self.old = self.q.copy()
+        self.max_mass_correction = 0.0
+        self.floor_mass = 0.0
+        self.solver = ReusedFactorisation()
+
+    # -- state ---------------------------------------------------------------------------
+
+    @property
+    def state(self) -> np.ndarray:
+        """The current fields (NF, n), flat cell index j nx + i, as a copy."""
+        return self.q.copy()
+
+    def set_state(self, q: np.ndarray) -> None:
+        self.q = np.array(q, dtype=float).reshape(NF, self.geometry.n)
+
+    def columns(self, q: np.ndarray) -> np.ndarray:
+        """(NF, n) -> (nx, NF, ny): the state of each column."""
+        return np.moveaxis(self.geometry.grid(q), -1, 0)
+
+    # -- the discrete operator -----------------------------------------------------------
+
+    def assemble(self, q0: np.ndarray, old: np.ndarray, t_new: float, dt: float | None):
+        """The columns' matrix and right-hand side (block order, FiPy's sign convention,
+        per unit length along x) and the x terms' base at q0."""
+        g, col = self.geometry, self.column
+        blocks, rhs, grads, psis, its, transients = [], [], [], [], [], []
+        for q_c, old_c in zip(self.columns(q0), self.columns(old), strict=True):
+            col.set_state(old_c)
+            col.q.updateOld()
+            it = col.assemble(q_c, t_new, dt)
+            matrix, b = col.equation.linear_system(old_c, dt)
+            blocks.append(matrix)
+            rhs.append(b)
+            grads.append(it.grad)
+            psis.append(it.psi)
+            its.append(it)
+            transients.append(np.array(col.system.transient))
+        base = Base(q0=g.grid(q0), grad_y=np.stack(grads, axis=1), psi=np.stack(psis, axis=1))
+        self.iterates = its  # the columns' iterates (diagnostics use them)
+        # the transient coefficients m (NF, n), flat cell order
+        self.transient = g.flat(np.stack(transients, axis=-1))
+        return scipy.sparse.block_diag(blocks, format="csr"), np.concatenate(rhs), base
+
+    def _source(self, t: float):
+        if self.source is None:
+            return None
+        g = self.geometry
+        return self.source(t, g.x, g.y)
+
+    def residual(self, q: np.ndarray, old: np.ndarray, t_new: float, dt: float | None):
+        """The 2D discrete residual (NF, n) per unit volume, left-hand side convention."""
+        matrix, rhs, base = self.assemble(q, old, t_new, dt)
+        g = self.geometry
+        columns = (matrix @ self._to_blocks(q) - rhs)[self._block_index] / g.dy
+        return columns + g.flat(self.cross.residual(g.grid(q), base, self._source(t_new)))
+
+    def _to_blocks(self, q: np.ndarray) -> np.ndarray:
+        out = np.empty(q.size)
+        out[self._block_index] = q
+        return out
+
+    def _jacobian_x(self, q0, base, x0, scales):
+        g = self.geometry
+        rows, cols, vals = self.cross.jacobian(g.grid(q0), base, x0, DIFFERENCE_STEP * scales,
+                                               self.colourings)
+        flat = self._block_index.ravel()
+        size = NF * g.n
+        return scipy.sparse.csr_matrix((vals, (flat[rows], flat[cols])), shape=(size, size))
+
+    def steady_rate(self, q: np.ndarray, t: float, scales: np.ndarray,
+                    time_scale: float) -> float:
+        """max |r/m| time_scale / scale over the rows with a transient term (the 1D
+        engine's measure, :meth:`Engine.steady_rate`), r the 2D residual."""
+        r = self.residual(q, q, t, None)
+        inertia = self.transient
+        rows = np.all(inertia > 0.0, axis=1)
+        rate = np.abs(r[rows] / inertia[rows]) * time_scale / scales[rows, None]
+        return float(np.max(rate))
+
+    # -- one implicit step -----------------------------------------------------------------
+
+    def _solve(self, matrix, rhs):
+        solution = self.solver.solve(matrix, rhs)
+        out = np.empty((NF, self.geometry.n))
+        out[:] = solution[self._block_index]
+        return out
+
+    def _restore_total_mass(self, q1, dt, t_new) -> None:
+        """Set the total of nu over the box from the exact conservation law."""
+        target = self.old[NU].sum()
+        source = self._source(t_new)
+        if source is not None:
+            target += dt * source[NU].sum()
+        total = q1[NU].sum()
+        self.max_mass_correction = max(self.max_mass_correction,
+                                       abs(target - total) / max(abs(target), 1e-300))
+        if self.sweep_settings.nu_floor > 0.0:
+            q1[NU] *= target / total
+        else:
+            q1[NU] += (target - total) / self.geometry.n
+
+    def step(self, dt: float, t_new: float, scales: np.ndarray):
+        """Backward-Euler step to t_new, as :meth:`Engine.step` (same sweep test)."""
+        g = self.geometry
+        self.old = self.q.copy()
+        update, residual = np.inf, np.nan
+        settings = self.sweep_settings
+        jac = None
+        self.solver.reset()
+        for sweep in range(1, settings.max_sweeps + 1):
+            q0 = self.q.copy()
+            matrix, rhs, base = self.assemble(q0, self.old, t_new, dt)
+            x0 = self.cross.residual(g.grid(q0), base)
+            if jac is None:
+                jac = self._jacobian_x(q0, base, x0, scales)
+            source = self._source(t_new)
+            if source is not None:
+                x0 = x0 - source
+            q0b = self._to_blocks(q0)
+            x0b = self._to_blocks(g.flat(x0))
+            system = g.dx * matrix + g.volume * jac
+            b = g.dx * rhs - g.volume * (x0b - jac @ q0b)
+            residual = float(np.max(np.abs(system @ q0b - b)))
+            try:
+                q1 = self._solve(system, b)
+            except RuntimeError as err:  # singular
+                log.debug("sweep %d: the linear solve failed (%s)", sweep, err)
+                return False, sweep, residual, np.inf
+            q1 = self._apply_floor(q1)
+            self.q = q1
+            if not self.column._admissible_iterate(q1):
+                return False, sweep, residual, np.inf
+            update = float(np.max(self.column._update(q0, q1) / scales[:, None]))
+            change = float(np.max(np.abs(q1 - self.old) / scales[:, None]))
+            if update < max(UPDATE_FLOOR, min(settings.tolerance, CHANGE_FRACTION * change)):
+                self._restore_total_mass(q1, dt, t_new)
+                self.q = q1
+                return True, sweep, residual, update
+        return False, settings.max_sweeps, residual, update
+
+    def _apply_floor(self, q1):
+        floor = self.sweep_settings.nu_floor
+        if floor > 0.0 and np.any(q1[NU] < floor):
+            low = q1[NU] < floor
+            self.floor_mass += float(np.sum(floor - q1[NU][low]))
+            q1[NU][low] = floor
+        return q1
