@@ -35,5 +35,5 @@ def test_case_runs(tmp_path, path):
     a5 = np.stack([ds[n].values for n in ("Axx", "Ayy", "Axy", "Axz", "Ayz")], axis=-1)
     assert check_orientation(unpack_orientation(a5.reshape(-1, 5)), tol=1e-12) is None
     if kind == "shear_cell":
-        mass = ds["nu"].sum("y").values
+        mass = ds["nu"].sum([d for d in ("y", "x") if d in ds["nu"].dims]).values
         assert np.max(np.abs(mass / mass[0] - 1)) < 1e-12

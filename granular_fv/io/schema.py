@@ -76,7 +76,8 @@ KIND_KEYS: dict[str, dict] = {
     "chute": {
         "case": ALL, "material": ALL, "orientation": ALL,
         "temperature": all_but("initial_tstar"),
-        "flow": only("nu", "layer_depth", "start"), "grid": ALL, "boundaries": ALL, "gravity": ALL,
+        "flow": only("nu", "layer_depth", "start", "seed_amplitude", "seed_modes", "seed"),
+        "grid": ALL, "boundaries": ALL, "gravity": ALL,
         "run": all_but("method"), "output": ALL, "solver": ALL,
     },
 }
@@ -180,6 +181,13 @@ class FlowSection:
     initial_perturbation: float = key(0.0, low=0.0, high=0.5,
                                       doc="relative amplitude of the initial cosine "
                                           "perturbation of nu and T")
+    seed_amplitude: float = key(0.0, low=0.0, high=0.2,
+                                doc="2D: relative amplitude of the seeded perturbation of nu "
+                                    "(random Fourier modes along x and y)")
+    seed_modes: int = key(4, low=1, high=64, doc="2D: highest mode number of the seeded "
+                                                 "perturbation, along x and along y")
+    seed: int = key(1, low=0, high=2**31 - 1, doc="2D: seed of the perturbation's random "
+                                                  "amplitudes and phases")
     start: str = key("bagnold", choices=("bagnold", "rest"),
                      doc="chute: start from the local-balance (Bagnold) profile at the core "
                          "volume fraction of the slope, or from rest")
@@ -194,7 +202,10 @@ class GridSection:
     """Mesh."""
 
     ny: int = key(200, low=1, high=100_000, doc="cells across the gap (y), at least 2")
-    nx: int = key(1, low=1, doc="cells along the flow (x), 1 for 1D")
+    nx: int = key(1, low=1, high=4096, doc="cells along the flow (x): 1 for 1D, at least 4 "
+                                           "for an x-periodic 2D mesh")
+    length: float | None = key(None, low=0.0, low_open=True, high=100.0, unit="m",
+                               doc="length L of the periodic box along x (2D: required)")
     height: float = key(0.02, low=0.0, low_open=True, high=100.0, unit="m",
                         doc="gap H, at least 2 particle diameters")
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from granular_fv.io import schema
 from granular_fv.io.chute_checks import check_free_surface
+from granular_fv.io.grid_checks import check_2d
 from granular_fv.io.schema import (
     BOUNDARY_SIDES,
     LAYOUT,
@@ -329,9 +330,7 @@ def _cross_checks(c: Case, data: _Input) -> None:
     if c.kind in ("shear_cell", "chute") and c.grid.ny < 2:
         raise CaseError(f"{src}: key grid.ny = {c.grid.ny}: a shear cell needs at least two "
                         f"cells between its walls, must be in [2, 100000]")
-    if c.grid.nx != 1:
-        raise CaseError(f"{src}: key grid.nx = {show(c.grid.nx)}: 2D cases are not available "
-                        f"yet, must be 1")
+    check_2d(c)
     _check_magnitudes(c)
     if c.output.every > c.run.t_end:
         log.info("output.every > run.t_end: only the first and last states are written")

@@ -174,8 +174,9 @@ class CrossTerms:
                 state_f[NU], state_f[TEMP], m) * g.x_face_difference(q[NU])
         out[TEMP] -= g.x_divergence(heat)
 
-    def _y_face_cross_fluxes(self, q, out) -> None:
-        """Delta sigma_iy: the dv/dx part of the y-flux on the interior y-faces."""
+    def y_face_cross_stress(self, q) -> np.ndarray:
+        """Delta sigma_xy and Delta sigma_yy (2, ny + 1, nx): the dv/dx part of the
+        y-flux on the y-faces (zero on the walls)."""
         g, m = self.geometry, self.material
         state_f = 0.5 * (q[:, 1:] + q[:, :-1])  # interior y-faces (NF, ny - 1, nx)
         c = closures.kinetic_coefficients(state_f[NU], state_f[TEMP], m)
@@ -186,8 +187,12 @@ class CrossTerms:
                        c["bulk_viscosity"], m.alpha)
         flux = np.zeros((2, g.ny + 1, g.nx))
         flux[0, 1:-1], flux[1, 1:-1] = sigma[..., 0, 1], sigma[..., 1, 1]
-        out[VX] += g.y_divergence(flux[0])
-        out[VY] += g.y_divergence(flux[1])
+        return flux
+
+    def _y_face_cross_fluxes(self, q, out) -> None:
+        flux = self.y_face_cross_stress(q)
+        out[VX] += self.geometry.y_divergence(flux[0])
+        out[VY] += self.geometry.y_divergence(flux[1])
 
     # -- the Jacobian --------------------------------------------------------------------
 

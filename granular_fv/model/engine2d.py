@@ -38,6 +38,8 @@ log = logging.getLogger(__name__)
 
 #: Relative step of the coloured differences of X (times each field's scale).
 DIFFERENCE_STEP = 1e-7
+#: A step that needs more sweeps than this refreshes dX/dq for the next one.
+JACOBIAN_SWEEPS = 4
 #: Fields X depends on through the pressure (nu, T): their stencil reaches two cells in x.
 WIDE_FIELDS = (NU, 3)
 
@@ -79,6 +81,8 @@ class Engine2D:
         self.max_mass_correction = 0.0
         self.floor_mass = 0.0
         self.solver = ReusedFactorisation()
+        self._jacobian = None  # dX/dq, kept while steps converge within JACOBIAN_SWEEPS
+        self._last_dt = None
 
     # -- state ---------------------------------------------------------------------------
 
@@ -182,14 +186,16 @@ class Engine2D:
         self.old = self.q.copy()
         update, residual = np.inf, np.nan
         settings = self.sweep_settings
-        jac = None
-        self.solver.reset()
+        if dt != self._last_dt:  # the factorisation of the last step serves steps of its dt
+            self.solver.reset()
+            self._last_dt = dt
         for sweep in range(1, settings.max_sweeps + 1):
             q0 = self.q.copy()
             matrix, rhs, base = self.assemble(q0, self.old, t_new, dt)
             x0 = self.cross.residual(g.grid(q0), base)
-            if jac is None:
-                jac = self._jacobian_x(q0, base, x0, scales)
+            if self._jacobian is None:
+                self._jacobian = self._jacobian_x(q0, base, x0, scales)
+            jac = self._jacobian
             source = self._source(t_new)
             if source is not None:
                 x0 = x0 - source
@@ -202,18 +208,26 @@ class Engine2D:
                 q1 = self._solve(system, b)
             except RuntimeError as err:  # singular
                 log.debug("sweep %d: the linear solve failed (%s)", sweep, err)
-                return False, sweep, residual, np.inf
+                return self._failed(sweep, residual, np.inf)
             q1 = self._apply_floor(q1)
             self.q = q1
             if not self.column._admissible_iterate(q1):
-                return False, sweep, residual, np.inf
+                return self._failed(sweep, residual, np.inf)
             update = float(np.max(self.column._update(q0, q1) / scales[:, None]))
             change = float(np.max(np.abs(q1 - self.old) / scales[:, None]))
             if update < max(UPDATE_FLOOR, min(settings.tolerance, CHANGE_FRACTION * change)):
                 self._restore_total_mass(q1, dt, t_new)
                 self.q = q1
+                if sweep > JACOBIAN_SWEEPS:
+                    self._jacobian = None
                 return True, sweep, residual, update
-        return False, settings.max_sweeps, residual, update
+        return self._failed(settings.max_sweeps, residual, update)
+
+    def _failed(self, sweeps, residual, update):
+        """An unconverged step: the next try starts with a fresh dX/dq and factorisation."""
+        self._jacobian = None
+        self.solver.reset()
+        return False, sweeps, residual, update
 
     def _apply_floor(self, q1):
         floor = self.sweep_settings.nu_floor

@@ -46,6 +46,7 @@ class ReusedFactorisation:
         self.backend = ("pardiso" if _pardiso() is not None else "superlu") \
             if backend == "auto" else backend
         self.matrix = None
+        self._pardiso = None
         self.factorisations = 0
         self.krylov_iterations = 0
 
@@ -57,13 +58,23 @@ class ReusedFactorisation:
         self.factorisations += 1
         if self.backend == "pardiso":
             pypardiso = _pardiso()
-            solver = pypardiso.PyPardisoSolver()
+            if self._pardiso is None:  # one solver object: finding MKL takes 0.3 s
+                self._pardiso = pypardiso.PyPardisoSolver()
+            solver = self._pardiso
             matrix = scipy.sparse.csr_matrix(matrix)
+            matrix.sort_indices()
             try:
                 solver.factorize(matrix)
             except pypardiso.pardiso_wrapper.PyPardisoError as err:  # singular
                 raise RuntimeError(f"PARDISO: {err}") from None
-            self._lu = lambda b: solver.solve(matrix, np.asarray(b, dtype=float))
+
+            def lu(b, matrix=matrix):
+                # the factorised matrix's solve phase alone (pypardiso's solve() would first
+                # compare the matrix with the factorised one, element by element)
+                solver.set_phase(33)
+                return solver._call_pardiso(matrix, np.asarray(b, dtype=float))
+
+            self._lu = lu
         else:
             lu = scipy.sparse.linalg.splu(scipy.sparse.csc_matrix(matrix), permc_spec="COLAMD")
             self._lu = lu.solve

@@ -91,14 +91,14 @@ class ChuteProblem(ShearCellProblem):
         core = core_volume_fraction(beta_start, m.restitution, m.nu_c)
         return core, self.depth * nu / core, beta_start
 
-    def initial_state(self, model) -> np.ndarray:
+    def initial_profile(self, engine) -> np.ndarray:
         """In hydrostatic balance: nu uniform in the layer (:meth:`start_profile`),
         falling off above it as nu / (1 + exp((y - depth)/d)); T such that
         p = rho_p T f1(nu) carries the weight above each cell,
         p = rho_p g cos(beta) int_y^H nu dy' (in the dilute region this is
         T = g cos(beta) d: a scale height of one diameter); v_x at rest or the
         local-balance profile (no slip at the base); the given A."""
-        case, engine = self.case, model.engine
+        case = self.case
         d, y, dy = case.material.diameter, engine.geometry.y, engine.geometry.dy
         nu, depth, beta = self.start_profile()
         q = np.zeros((len(ENGINE_FIELDS), len(y)))
@@ -127,8 +127,11 @@ class ChuteProblem(ShearCellProblem):
     def kind_scalars(self, sim, fields: dict, walls: dict) -> dict:
         """The chute diagnostics, the lid's share of the weight and the floor's mass."""
         geometry = sim.engine.geometry
-        out = chute_diagnostics(geometry.y, geometry.dy, fields["nu"], fields["vx"],
-                                self.case.material.density)
+        nu, vx = fields["nu"], fields["vx"]
+        if nu.ndim == 2:  # 2D: the profiles of the x-means (mass flux, momentum per length)
+            vx = np.mean(nu * vx, axis=-1) / np.mean(nu, axis=-1)
+            nu = np.mean(nu, axis=-1)
+        out = chute_diagnostics(geometry.y, geometry.dy, nu, vx, self.case.material.density)
         lid, base = walls["normal_stress"][1], walls["normal_stress"][0]
         out["lid_pressure_fraction"] = float(lid / base)  # sigma_yy on lid / on base
         if out["lid_pressure_fraction"] > LID_WARNING:

@@ -1,4 +1,6 @@
-"""Plane Couette cell (case kind ``shear_cell``): a closed 1D gap between moving walls.
+"""Plane Couette cell (case kind ``shear_cell``): a closed gap between moving walls.
+
+On a 1D mesh along y, or (grid.nx > 1) an x-periodic 2D mesh of such columns.
 
 Walls at y = 0 ("bottom", moving at -U/2) and y = H ("top", +U/2), conditions
 per side from ``[boundaries.bottom]`` / ``[boundaries.top]`` (docs/physics.md
@@ -16,7 +18,9 @@ from granular_fv.model.boundaries import WallCondition
 from granular_fv.model.engine import Engine, SweepSettings
 from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX, VY
 from granular_fv.physics.closures import pressure
+from granular_fv.model.engine2d import Engine2D
 from granular_fv.problems.base import EngineModel, Problem, field_means
+from granular_fv.problems.model2d import EngineModel2D, seeded_state
 
 
 def walls_from_case(case, speeds=None) -> tuple[WallCondition, WallCondition]:
@@ -79,12 +83,31 @@ class ShearCellProblem(Problem):
                       density_gradient_flux=case.temperature.density_gradient_flux,
                       energy_closure=case.energy_closure_model())
 
+    @property
+    def two_dimensional(self) -> bool:
+        """grid.nx > 1: the x-periodic 2D mesh."""
+        return self.case.grid.nx > 1
+
     def model(self) -> EngineModel:
-        return EngineModel(self.engine(), self.case.shear_rate())
+        engine = self.engine()
+        if self.two_dimensional:
+            grid = self.case.grid
+            return EngineModel2D(Engine2D(engine, grid.nx, grid.length),
+                                 self.case.shear_rate())
+        return EngineModel(engine, self.case.shear_rate())
 
     def initial_state(self, model) -> np.ndarray:
+        """The start profile of the kind (:meth:`initial_profile`); on a 2D mesh, in every
+        column with the seeded perturbation of nu (flow.seed_amplitude)."""
+        if not self.two_dimensional:
+            return self.initial_profile(model.engine)
+        flow = self.case.flow
+        return seeded_state(model.engine, self.initial_profile(model.engine.column),
+                            flow.seed_amplitude, flow.seed_modes, flow.seed)
+
+    def initial_profile(self, engine) -> np.ndarray:
         """Cosine perturbation of nu and T, linear v_x, the given A, G from p."""
-        case, engine = self.case, model.engine
+        case = self.case
         y, h = engine.geometry.y, case.grid.height
         eps = case.flow.initial_perturbation
         wave = np.cos(np.pi * y / h)
@@ -120,11 +143,21 @@ class ShearCellProblem(Problem):
 
     @property
     def grid(self) -> dict:
-        ny, h = self.case.grid.ny, self.case.grid.height
-        return {"y": (np.arange(ny) + 0.5) * (h / ny)}
+        grid = self.case.grid
+        out = {"y": (np.arange(grid.ny) + 0.5) * (grid.height / grid.ny)}
+        if self.two_dimensional:
+            out["x"] = (np.arange(grid.nx) + 0.5) * (grid.length / grid.nx)
+        return out
+
+    @property
+    def file_attrs(self) -> dict:
+        """A 2D file's extent: length and height [m]."""
+        grid = self.case.grid
+        return {"length": grid.length, "height": grid.height} if self.two_dimensional else {}
 
     def state_from_snapshot(self, fields: dict) -> np.ndarray:
-        return np.array([fields[name] for name in ENGINE_FIELDS])
+        q = np.array([fields[name] for name in ENGINE_FIELDS])
+        return q.reshape(len(ENGINE_FIELDS), -1)  # 2D: (NF, ny, nx) -> flat cells
 
     def final_scalars(self, sim) -> dict:
         fields, walls = sim.snapshot()

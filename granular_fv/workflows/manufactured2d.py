@@ -117,7 +117,7 @@ def verification_engine_2d(n: int, state: ManufacturedState2D = ManufacturedStat
 
 
 def steady_errors_2d(n: int, state: ManufacturedState2D = ManufacturedState2D(),
-                     dt: float = 1e4, steps: int = 2, tolerance: float = 1e-8):
+                     dt: float = 1e4, steps: int = 1, tolerance: float = 1e-8):
     """Scaled errors |q - q*| / scale (9, ny, nx) of the steady 2D problem: large
     backward-Euler steps from q* (the transient term is then negligible), sweeps to
     ``tolerance`` (far below the errors measured, above the round-off of the solves)."""

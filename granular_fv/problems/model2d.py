@@ -1,0 +1,90 @@
+"""The 2D engine as a time-loop model, and the seeded perturbation of 2D starts.
+
+:class:`EngineModel2D` is :class:`~granular_fv.problems.base.EngineModel` for an
+:class:`~granular_fv.model.engine2d.Engine2D`: the same state layout (NF, n)
+with the flat cell index j nx + i, snapshots of (ny, nx) fields and the walls'
+quantities as their means along x.  :func:`seeded_state` adds the seeded
+perturbation of a 2D start (docs/user_guide.md, "2D runs").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP
+from granular_fv.physics.derived import derived_fields
+from granular_fv.problems.base import EngineModel
+
+
+def seeded_perturbation(x, y, length: float, height: float, modes: int, seed: int):
+    """xi(x, y) = sum of r_mn cos(2 pi m x / L + phase_mn) cos(n pi y / H) over
+    m, n = 0..modes, (m, n) != (0, 0), with r uniform in [-1, 1] and phases uniform
+    from the seed; scaled to max |xi| = 1.  Shape (ny, nx)."""
+    rng = np.random.default_rng(seed)
+    xi = np.zeros((len(y), len(x)))
+    for m in range(modes + 1):
+        for n in range(modes + 1):
+            if m == n == 0:
+                continue
+            r, phase = rng.uniform(-1.0, 1.0), rng.uniform(0.0, 2.0 * np.pi)
+            xi += r * np.outer(np.cos(n * np.pi * y / height),
+                               np.cos(2.0 * np.pi * m * x / length + phase))
+    return xi / np.max(np.abs(xi))
+
+
+def seeded_state(engine, profile: np.ndarray, amplitude: float, modes: int,
+                 seed: int) -> np.ndarray:
+    """The 1D start ``profile`` (NF, ny) in every column, nu times (1 + amplitude xi)
+    rescaled to the profile's mass, and G from p column by column: (NF, n)."""
+    g = engine.geometry
+    q = np.repeat(profile[:, :, None], g.nx, axis=2)
+    if amplitude > 0.0:
+        xi = seeded_perturbation(g.x, g.y, g.length, g.height, modes, seed)
+        nu = q[NU] * (1.0 + amplitude * xi)
+        q[NU] = nu * (q[NU].sum() / nu.sum())
+    for i in range(g.nx):
+        q[DPDY, :, i] = engine.column.cell_pressure_gradient(q[:, :, i])
+    return g.flat(q)
+
+
+class EngineModel2D(EngineModel):
+    """An :class:`~granular_fv.model.engine2d.Engine2D` as a time-loop model."""
+
+    def location(self, cell) -> str:
+        return self.engine.geometry.location(cell)
+
+    def snapshot(self, q, t):
+        """Fields (ny, nx) and the walls' quantities (2,) averaged along x.
+
+        tau and sigma_yy are the means of the discrete y-momentum fluxes on each cell's
+        two y-faces, the columns' fluxes plus the cross-derivative part; the derived
+        fields use the full velocity gradient."""
+        e = self.engine
+        g, column = e.geometry, e.column
+        qg = g.grid(np.asarray(q, float))
+        face_tau, face_sigma = np.empty((g.ny + 1, g.nx)), np.empty((g.ny + 1, g.nx))
+        grad_y, dissipation, walls = np.empty((g.ny, g.nx, 3, 3)), np.empty((g.ny, g.nx)), []
+        m = e.material
+        for i in range(g.nx):
+            qc = qg[:, :, i]
+            it = column.assemble(qc, t)
+            face_tau[:, i] = column.face_shear_stress(qc, it)
+            face_sigma[:, i] = column.face_normal_stress(qc, it)
+            grad_y[:, i] = it.grad
+            dissipation[:, i] = e.energy_closure.dissipation(
+                it.cell_closures, qc[NU], qc[A_ROWS], m.aspect_ratio, m.nu_c)
+            walls.append(column.wall_diagnostics(qc, it))
+        cross = e.cross.y_face_cross_stress(qg)
+        face_tau -= cross[0]  # tau = -sigma_xy
+        face_sigma += cross[1]
+        grad = grad_y + e.cross.grad_x(qg)
+        derived = derived_fields(qg[NU].ravel(), qg[TEMP].ravel(),
+                                 np.moveaxis(qg[A_ROWS], 0, -1).reshape(-1, 5),
+                                 grad.reshape(-1, 3, 3), m, self.shear_rate,
+                                 (0.5 * (face_tau[:-1] + face_tau[1:])).ravel(),
+                                 (0.5 * (face_sigma[:-1] + face_sigma[1:])).ravel())
+        out = {name: qg[k] for k, name in enumerate(ENGINE_FIELDS)}
+        out.update({name: np.reshape(v, (g.ny, g.nx)) for name, v in derived.items()})
+        out["dissipation"] = dissipation
+        wall_means = {name: np.mean([w[name] for w in walls], axis=0) for name in walls[0]}
+        return out, wall_means
