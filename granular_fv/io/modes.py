@@ -36,3 +36,23 @@ def fourier_amplitudes(field, modes: Sequence[int] = DEFAULT_MODES) -> np.ndarra
     weight = np.array([1.0 if 2 * m == nx else 2.0 for m in modes])
     amplitude = weight * np.abs(coefficients[..., modes])  # (nt, ny, len(modes))
     return np.sqrt(np.mean(amplitude**2, axis=1))
+
+
+def gradient_mode_amplitude(field, y, height: float, n: int = 1) -> np.ndarray:
+    """Amplitude (nt,) of the x-uniform mode cos(n pi y / H) of ``field`` (nt, ny, nx) or
+    (nt, ny): (2 / n_y) sum_j (<f>_x - mean) cos(n pi y_j / H) over the cell centres y_j
+    (exact for f = a cos(n pi y / H) on uniform cells).  Units: those of the field."""
+    f = np.asarray(field, float)
+    profile = f.mean(axis=-1) if f.ndim == 3 else f
+    profile = profile - profile.mean(axis=-1, keepdims=True)
+    return 2.0 * np.mean(profile * np.cos(n * np.pi * np.asarray(y) / height), axis=-1)
+
+
+def fit_growth(t, amplitude, start: float, end: float | None = None) -> float:
+    """The growth rate [1/s] of |amplitude| over start <= t <= end: the least-squares slope
+    of its logarithm (negative: decay)."""
+    t, a = np.asarray(t, float), np.abs(np.asarray(amplitude, float))
+    keep = (t >= start) & (t <= (t[-1] if end is None else end)) & (a > 0)
+    if keep.sum() < 3:
+        raise ValueError(f"fewer than three snapshots with t in [{start}, {end}]")
+    return float(np.polyfit(t[keep], np.log(a[keep]), 1)[0])
