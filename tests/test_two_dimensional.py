@@ -102,3 +102,40 @@ def test_a_2d_mesh_needs_its_length(tmp_path):
     res = cli("run", CASES / "shear_cell.toml", "-o", tmp_path / "x.h5", "--set", "grid.nx=8")
     assert res.returncode == 2
     assert "grid.length is missing" in res.stderr
+
+
+def _decay_of_the_gradient_mode(tmp_path, overrides):
+    """Measured rate of the x-uniform mode cos(pi y/H) of nu in the seeded 2D cell, and the
+    linear-stability rate of homogeneous shear at k = pi/H."""
+    from granular_fv import open_snapshots, run
+    from granular_fv.io.modes import fit_growth, gradient_mode_amplitude
+    from granular_fv.physics.stability import growth_rates
+
+    case = load_case(CASES / "shear_cell_2d.toml", overrides=overrides)
+    run(case, tmp_path / "cell.h5", quiet=True)
+    ds = open_snapshots(tmp_path / "cell.h5")
+    h = case.grid.height
+    a1 = gradient_mode_amplitude(ds["nu"].values, ds.y.values, h)
+    sigma = growth_rates(case.material_model(), case.orientation_model(), case.flow.nu,
+                         case.shear_rate(), np.pi / h, case.energy_closure_model())[0][0]
+    assert abs(sigma.imag) < 1e-9 and sigma.real < 0  # a decaying, non-oscillating mode
+    return fit_growth(ds.time.values, a1, 1.0), sigma.real, a1
+
+
+def test_the_gradient_mode_decays_at_the_linear_stability_rate(tmp_path):
+    measured, predicted, a1 = _decay_of_the_gradient_mode(
+        tmp_path, ["grid.ny=10", "grid.nx=8", "grid.length=0.04", "run.t_end=2.0"])
+    assert abs(a1[-1]) < 0.5 * abs(a1[len(a1) // 2])  # it decays over the window ...
+    # ... at the rate of the continuous linear problem, within the discretisation error of
+    # 10 cells across the gap (second order: 3.9 % here, 1 % on the case's 20 cells)
+    assert abs(measured / predicted - 1.0) < 0.06, (measured, predicted)
+
+
+@pytest.mark.slow
+def test_the_gradient_mode_rate_converges_to_the_linear_stability_rate(tmp_path):
+    coarse, predicted, _ = _decay_of_the_gradient_mode(
+        tmp_path, ["grid.ny=10", "grid.nx=8", "grid.length=0.04", "run.t_end=2.0"])
+    fine, _, _ = _decay_of_the_gradient_mode(
+        tmp_path, ["grid.ny=20", "grid.nx=8", "grid.length=0.04", "run.t_end=2.0"])
+    errors = abs(coarse / predicted - 1.0), abs(fine / predicted - 1.0)
+    assert errors[1] < 0.4 * errors[0] and errors[1] < 0.02, errors

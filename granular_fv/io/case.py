@@ -170,8 +170,9 @@ def case_from_json(text: str, source: str) -> Case:
         raw = json.loads(text)
     except json.JSONDecodeError as err:
         raise CaseError(f"{source}: the stored case is not valid JSON: {err}") from None
-    if isinstance(raw, dict) and isinstance(raw.get("grid"), dict):
-        raw["grid"].pop("length", None)  # stored by older files, never used by a 1D case
+    grid = raw.get("grid") if isinstance(raw, dict) else None
+    if isinstance(grid, dict) and grid.get("nx", 1) == 1:
+        grid.pop("length", None)  # stored by older 1D files, which never used it
     return _build(_Input.read(raw, source, written=False))
 
 
