@@ -43,12 +43,14 @@ def main() -> None:
         out[norm] = values.tolist()
         out[f"order_{norm}"] = np.log2(values[:-1] / values[1:]).tolist()
         print(f"orders ({norm}):")
-        for row, (a, b) in zip(out[f"order_{norm}"], zip(args.cells, args.cells[1:])):
-            print(f"  {a}->{b}: " + " ".join(f"{name} {o:.2f}" for name, o in zip(FIELDS, row)))
+        pairs = zip(args.cells[:-1], args.cells[1:], strict=True)
+        for row, (a, b) in zip(out[f"order_{norm}"], pairs, strict=True):
+            print(f"  {a}->{b}: " + " ".join(f"{name} {o:.2f}"
+                                            for name, o in zip(FIELDS, row, strict=True)))
     (FIGURES / "convergence_2d.json").write_text(json.dumps(out, indent=1))
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     h = 1.0 / np.array(args.cells)
-    for ax, norm in zip(axes, ("L1", "max")):
+    for ax, norm in zip(axes, ("L1", "max"), strict=False):
         values = np.array(errors[norm])
         for k, name in enumerate(FIELDS):
             ax.loglog(h, values[:, k], "o-", label=name)

@@ -13,7 +13,9 @@ status, step and sweep counts, and final fields within 1e-10 relative.  Rerun
 this script only when a change is meant to change the numbers, and say why in
 the commit:
 
-    python scripts/reference_results.py
+    python scripts/reference_results.py [--only NAME ...]
+
+The 2D cases (``*_2d``) take minutes each; their checks are marked slow.
 """
 
 from __future__ import annotations
@@ -61,10 +63,20 @@ def case_result(path: Path, overrides: dict) -> dict:
 
 
 def main() -> int:
-    records = {name: case_result(*spec) for name, spec in bundled_cases().items()}
+    """All bundled cases, or (``--only NAME ...``) those named, the others kept."""
+    cases = bundled_cases()
+    names = sys.argv[sys.argv.index("--only") + 1:] if "--only" in sys.argv else list(cases)
+    unknown = sorted(set(names) - set(cases))
+    if unknown:
+        print(f"unknown cases {unknown}; bundled: {sorted(cases)}", file=sys.stderr)
+        return 2
+    records = json.loads(OUT.read_text())["cases"] if "--only" in sys.argv else {}
+    records.update({name: case_result(*cases[name]) for name in names})
+    records = {name: records[name] for name in cases}
     OUT.write_text(json.dumps({"generated_by": "scripts/reference_results.py",
                                "cases": records}, indent=1) + "\n")
-    for name, r in records.items():
+    for name in names:
+        r = records[name]
         print(f"{name}: {r['status']} at t = {r['time']:.6g} s, {r['steps']} steps, "
               f"{r['sweeps']} sweeps")
     print(f"wrote {OUT}")

@@ -22,9 +22,10 @@ def errors():
 def test_all_nine_fields_converge_at_second_order(errors):
     l1 = np.array([errors[n].mean(axis=(1, 2)) for n in (16, 32, 64)])
     order = np.log2(l1[:-1] / l1[1:])
-    assert np.all(order[0] > 1.4), dict(zip(FIELDS, order[0]))
-    assert np.all(order[1] > 1.75), dict(zip(FIELDS, order[1]))
-    assert np.all(order[1] < 2.3), dict(zip(FIELDS, order[1]))  # second order, not more
+    assert np.all(order[0] > 1.4), dict(zip(FIELDS, order[0], strict=True))
+    assert np.all(order[1] > 1.75), dict(zip(FIELDS, order[1], strict=True))
+    # second order, not more
+    assert np.all(order[1] < 2.3), dict(zip(FIELDS, order[1], strict=True))
     assert np.all(l1[-1] < 1e-3)  # and the errors are small, not merely shrinking
 
 

@@ -29,7 +29,8 @@ def test_every_bundled_case_has_a_reference():
     assert set(REFERENCE) == set(CASES)
 
 
-@pytest.mark.parametrize("name", sorted(CASES))
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n.endswith("_2d")
+                                  else n for n in sorted(CASES)])
 def test_bundled_case_reproduces_its_reference(name):
     ref, now = REFERENCE[name], case_result(*CASES[name])
     assert (now["status"], now["steps"], now["sweeps"], now["snapshots"]) == (

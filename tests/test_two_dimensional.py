@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 from helpers import CASES, cli
 
-from granular_fv import load_case
-from granular_fv import CaseError
+from granular_fv import CaseError, load_case
 from granular_fv.numerics.fields import A_ROWS, NU
 from granular_fv.numerics.geometry2d import periodic_colouring, ring_colours
 from granular_fv.physics.orientation import check_orientation
@@ -42,11 +41,14 @@ def _march(model, q, scales, steps, dt0=1e-4):
     return out
 
 
-@pytest.mark.parametrize("name, overrides", [
-    ("shear_cell", ["grid.ny=20"]),
-    ("chute", ["grid.ny=100"]),
+@pytest.mark.parametrize("name, overrides, tolerance", [
+    ("shear_cell", ["grid.ny=20"], 1e-9),
+    # the chute to the sweeps' tolerance (solver.sweep_tol = 1e-6): the 2D sweep test leaves
+    # out the dilute cells above the layer below nu = 1e-3, the 1D one below 1e-4, so the
+    # sweeps may stop one iteration apart
+    ("chute", ["grid.ny=100"], 1e-6),
 ])
-def test_x_uniform_2d_runs_are_the_1d_runs(name, overrides):
+def test_x_uniform_2d_runs_are_the_1d_runs(name, overrides, tolerance):
     one, m1, q1, m2, q2 = _pair(CASES / f"{name}.toml", overrides)
     assert q2.shape == (q1.shape[0], q1.shape[1] * NX)
     np.testing.assert_array_equal(q2.reshape(q1.shape[0], q1.shape[1], NX)[..., 2], q1)
@@ -56,7 +58,7 @@ def test_x_uniform_2d_runs_are_the_1d_runs(name, overrides):
     for a, b in zip(states1, states2, strict=True):
         b = b.reshape(a.shape + (NX,))
         # the same discrete equations: equal to the sweeps' tolerance and round-off
-        assert np.max(np.abs(b - a[..., None]) / scales[:, None, None]) < 1e-9
+        assert np.max(np.abs(b - a[..., None]) / scales[:, None, None]) < tolerance
         assert np.max(np.abs(b - b[..., :1]) / scales[:, None, None]) < 1e-9  # still uniform
 
 

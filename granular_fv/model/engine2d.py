@@ -40,6 +40,8 @@ log = logging.getLogger(__name__)
 DIFFERENCE_STEP = 1e-7
 #: A step that needs more sweeps than this refreshes dX/dq for the next one.
 JACOBIAN_SWEEPS = 4
+#: The sweep test of 2D meshes leaves out cells below this multiple of nu_vacuum.
+VACUUM_FACTOR = 10.0
 #: Fields X depends on through the pressure (nu, T): their stencil reaches two cells in x.
 WIDE_FIELDS = (NU, 3)
 
@@ -213,7 +215,7 @@ class Engine2D:
             self.q = q1
             if not self.column._admissible_iterate(q1):
                 return self._failed(sweep, residual, np.inf)
-            update = float(np.max(self.column._update(q0, q1) / scales[:, None]))
+            update = float(np.max(self._update(q0, q1) / scales[:, None]))
             change = float(np.max(np.abs(q1 - self.old) / scales[:, None]))
             if update < max(UPDATE_FLOOR, min(settings.tolerance, CHANGE_FRACTION * change)):
                 self._restore_total_mass(q1, dt, t_new)
@@ -228,6 +230,19 @@ class Engine2D:
         self._jacobian = None
         self.solver.reset()
         return False, sweeps, residual, update
+
+    def _update(self, q0, q1):
+        """|q1 - q0| of a sweep as the 1D engine's (:meth:`Engine._update`), and without any
+        field in dilute cells (below ``VACUUM_FACTOR nu_vacuum`` in either iterate): along
+        x the cells above a chute's uneven surface neighbour cells of the layer, and the nu
+        floor there makes their nu, v and T take turns between sweeps (a two-cycle of
+        1e-6 of the scales); such cells hold less than 0.2 % of a dense cell's mass."""
+        change = self.column._update(q0, q1)
+        vacuum = max(self.sweep_settings.nu_floor,
+                     VACUUM_FACTOR * self.sweep_settings.nu_vacuum)
+        if vacuum > 0.0:
+            change[:, (q0[NU] <= vacuum) | (q1[NU] <= vacuum)] = 0.0
+        return change
 
     def _apply_floor(self, q1):
         floor = self.sweep_settings.nu_floor

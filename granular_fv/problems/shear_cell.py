@@ -16,9 +16,9 @@ import numpy as np
 from granular_fv.io.snapshots import WALL_FIELDS, WALLS
 from granular_fv.model.boundaries import WallCondition
 from granular_fv.model.engine import Engine, SweepSettings
+from granular_fv.model.engine2d import Engine2D
 from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX, VY
 from granular_fv.physics.closures import pressure
-from granular_fv.model.engine2d import Engine2D
 from granular_fv.problems.base import EngineModel, Problem, field_means
 from granular_fv.problems.model2d import EngineModel2D, seeded_state
 
