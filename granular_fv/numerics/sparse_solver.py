@@ -65,7 +65,7 @@ class ReusedFactorisation:
             matrix.sort_indices()
             try:
                 solver.factorize(matrix)
-            except pypardiso.pardiso_wrapper.PyPardisoError as err:  # singular
+            except (pypardiso.pardiso_wrapper.PyPardisoError, ValueError) as err:  # singular
                 raise RuntimeError(f"PARDISO: {err}") from None
 
             def lu(b, matrix=matrix):

@@ -1,0 +1,145 @@
+"""The pieces of the 2D engine against independent values: the pointwise 2D balance laws,
+the x terms and their coloured Jacobian, the reused factorisation, the seeded start and
+the 2D snapshot's stresses."""
+
+import numpy as np
+import pytest
+import scipy.sparse
+from helpers import CASES
+
+from granular_fv import load_case
+from granular_fv.numerics.fields import NF, NU, TEMP, VX, VY
+from granular_fv.numerics.sparse_solver import ReusedFactorisation
+from granular_fv.physics import balance
+from granular_fv.problems import problem_for
+from granular_fv.problems.model2d import seeded_perturbation
+from granular_fv.workflows.manufactured import (
+    VERIFICATION_GRAVITY,
+    VERIFICATION_MATERIAL,
+    VERIFICATION_ORIENTATION,
+    ManufacturedState,
+)
+from granular_fv.workflows.manufactured2d import ManufacturedState2D, verification_engine_2d
+
+
+def test_2d_rates_of_a_state_uniform_in_x_are_the_1d_rates():
+    y = np.linspace(0.001, 0.019, 7)
+    q, dq, _ = ManufacturedState().fields(y, 0.0)
+    div = np.random.default_rng(3).normal(size=(8, len(y)))
+    args = (VERIFICATION_MATERIAL, VERIFICATION_ORIENTATION, VERIFICATION_GRAVITY)
+    np.testing.assert_allclose(balance.rates_2d(q, 0 * dq, dq, div, *args),
+                               balance.rates(q, dq, div, *args), rtol=1e-13, atol=1e-13)
+    fx, fy = balance.fluxes_2d(q, 0 * dq, dq, VERIFICATION_MATERIAL)
+    np.testing.assert_allclose(fy, balance.y_fluxes(q, dq, VERIFICATION_MATERIAL), rtol=1e-13,
+                               atol=1e-13)
+    np.testing.assert_allclose(fx[1], fy[0], rtol=1e-13, atol=1e-12)  # symmetric stress
+    assert np.all(fx[2] == 0.0)  # no heat flux along x without dT/dx
+
+
+def test_2d_rates_are_invariant_under_swapping_x_and_y_for_spheres():
+    """With alpha = 0 the model is isotropic: a state depending on x only, with v_x and v_y
+    swapped, has the rates of the state depending on y only (v swapped back)."""
+    m = VERIFICATION_MATERIAL.__class__(2500.0, 1e-3, 0.9, 0.0, 0.0, 0.67)
+    y = np.linspace(0.001, 0.019, 5)
+    q, dq, _ = ManufacturedState().fields(y, 0.0)
+    q[4:] = dq[4:] = 0.0
+    q[4] = q[5] = 1.0 / 3.0  # isotropic A
+    swap = [NU, VY, VX, TEMP, 5, 4, 6, 8, 7]  # x <-> y: v_x <-> v_y, A_xx <-> A_yy, ...
+    fx = balance.fluxes_2d(q[swap], dq[swap], 0 * dq, m)[0]
+    fy = balance.fluxes_2d(q, 0 * dq, dq, m)[1]
+    # sigma'_xx = sigma_yy, sigma'_yx = sigma_xy, the heat flux the same
+    np.testing.assert_allclose(fx[:3], fy[[1, 0, 2]], rtol=1e-12, atol=1e-12)
+    args = (m, VERIFICATION_ORIENTATION)
+    r_y = balance.rates_2d(q, 0 * dq, dq, np.gradient(fy, y, axis=-1), *args)
+    r_x = balance.rates_2d(q[swap], dq[swap], 0 * dq, np.gradient(fx, y, axis=-1), *args)
+    np.testing.assert_allclose(r_x[swap], r_y, rtol=1e-10, atol=1e-10)
+
+
+@pytest.fixture(scope="module")
+def small_engine():
+    return verification_engine_2d(6, ManufacturedState2D())
+
+
+def test_x_terms_vanish_for_states_uniform_in_x(small_engine):
+    e = small_engine
+    g = e.geometry
+    q = g.grid(e.state)
+    q[:] = q[..., :1]  # every column as the first
+    _, _, base = e.assemble(g.flat(q), g.flat(q), 1.0, None)
+    assert np.all(e.cross.residual(q, base) == 0.0)
+
+
+def test_the_coloured_jacobian_is_the_derivative_of_the_x_terms(small_engine):
+    e = small_engine
+    g = e.geometry
+    q0 = e.state
+    _, _, base = e.assemble(q0, q0, 1.0, None)
+    x0 = e.cross.residual(g.grid(q0), base)
+    from granular_fv.workflows.manufactured import SCALES
+    jac = e._jacobian_x(q0, base, x0, SCALES).toarray()
+    flat = e._block_index.ravel()
+    rng = np.random.default_rng(0)
+    for _ in range(6):  # directional derivatives, each against central differences
+        direction = rng.normal(size=q0.shape) * SCALES[:, None] * 1e-6
+        plus = e.cross.residual(g.grid(q0 + direction), base)
+        minus = e.cross.residual(g.grid(q0 - direction), base)
+        central = (g.flat(plus) - g.flat(minus)).ravel() / 2.0
+        d = np.empty(NF * g.n)  # the direction in the engine's block order
+        d[flat] = np.ravel(direction)
+        predicted = (jac @ d)[flat]
+        scale = np.max(np.abs(central))
+        assert np.max(np.abs(predicted - central)) < 1e-4 * scale
+
+
+@pytest.mark.parametrize("backend", ["pardiso", "superlu"])
+def test_the_reused_factorisation_solves_nearby_systems(backend):
+    rng = np.random.default_rng(1)
+    n = 300
+    a = scipy.sparse.random(n, n, density=0.02, random_state=2) + 10.0 * scipy.sparse.eye(n)
+    solver = ReusedFactorisation(backend)
+    b = rng.normal(size=n)
+    x = solver.solve(a.tocsr(), b)
+    assert np.max(np.abs(a @ x - b)) < 1e-12 * np.max(np.abs(b))
+    nearby = (a + 0.05 * scipy.sparse.diags(rng.normal(size=n))).tocsr()
+    x = solver.solve(nearby, b)  # GMRES preconditioned by the first factorisation
+    assert solver.factorisations == 1 and solver.krylov_iterations > 0
+    assert np.max(np.abs(nearby @ x - b)) < 1e-10 * np.max(np.abs(b))
+    far = scipy.sparse.random(n, n, density=0.02, random_state=5) + scipy.sparse.eye(n)
+    x = solver.solve(far.tocsr(), b)  # too far: factorised afresh
+    assert np.max(np.abs(far @ x - b)) < 1e-8 * np.max(np.abs(b))
+    with pytest.raises(RuntimeError):
+        ReusedFactorisation(backend).solve(scipy.sparse.csr_matrix((n, n)), b)
+
+
+def test_the_seeded_perturbation_is_reproducible_and_scaled():
+    x, y = (np.arange(16) + 0.5) / 16 * 0.08, (np.arange(10) + 0.5) / 10 * 0.02
+    xi = seeded_perturbation(x, y, 0.08, 0.02, 3, 7)
+    assert np.max(np.abs(xi)) == pytest.approx(1.0)
+    np.testing.assert_array_equal(xi, seeded_perturbation(x, y, 0.08, 0.02, 3, 7))
+    assert not np.allclose(xi, seeded_perturbation(x, y, 0.08, 0.02, 3, 8))
+    assert abs(xi.mean()) < 1e-12  # every mode (m, n) != (0, 0) averages to zero
+    case = load_case(CASES / "shear_cell_2d.toml", overrides=["grid.ny=10", "grid.nx=8",
+                                                              "grid.length=0.04"])
+    problem = problem_for(case)
+    model = problem.model()
+    q = model.engine.geometry.grid(problem.initial_state(model))
+    assert q[NU].mean() == pytest.approx(case.flow.nu, rel=1e-12)  # the 1D start's mass
+    assert np.max(np.abs(q[NU] / case.flow.nu - 1.0)) == pytest.approx(
+        case.flow.seed_amplitude, rel=0.05)
+
+
+def test_2d_snapshot_stresses_of_a_uniform_state_are_the_1d_ones():
+    overrides = ["grid.ny=20"]
+    one = problem_for(load_case(CASES / "shear_cell.toml", overrides=overrides))
+    two = problem_for(load_case(CASES / "shear_cell.toml",
+                                overrides=overrides + ["grid.nx=4", "grid.length=0.02"]))
+    m1, m2 = one.model(), two.model()
+    q1 = one.initial_state(m1)
+    q2 = two.initial_state(m2)
+    f1, w1 = m1.snapshot(q1, 0.0)
+    f2, w2 = m2.snapshot(q2, 0.0)
+    for name in ("tau", "sigma_yy", "production", "S", "p", "dissipation"):
+        np.testing.assert_allclose(f2[name], np.repeat(f1[name][:, None], 4, axis=1),
+                                   rtol=1e-12, atol=1e-12 * np.max(np.abs(f1[name])))
+    for name in w1:
+        np.testing.assert_allclose(w2[name], w1[name], rtol=1e-12, atol=1e-12)
