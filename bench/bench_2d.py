@@ -1,0 +1,295 @@
+"""Benchmark of the x-periodic 2D engine (``Engine2D``) on n x n square cells.
+
+The bundled ``cases/shear_cell_2d.toml`` (no-slip adiabatic walls, prolate cylinders,
+mean nu = 0.5, seeded perturbation of nu) on a square box H = L = 0.02 m, n x n cells
+(``grid.ny = grid.nx = n``), all nine fields and G.  For each n:
+
+1. the transient from the seeded start: ``--steps`` backward-Euler steps at each time
+   step of ``--dt`` (by default 1e-4 s, the case's first step, then 1e-3 s), each step
+   driven through the public API (``problem.model().step``) as the time loop does;
+2. per step: wall time, sweeps, PARDISO factorisations and GMRES iterations
+   (``ReusedFactorisation.factorisations`` and ``.krylov_iterations``), and the split of
+   the time into the columns' assembly (``Engine2D.assemble``), the coloured-difference
+   Jacobian of the x terms (``Engine2D._jacobian_x``), the residual of the x terms at
+   each sweep's iterate (``CrossTerms.residual`` outside the Jacobian) and the linear
+   solves (``Engine2D._solve``; of which the factorisations,
+   ``ReusedFactorisation._factorise``).  The methods are wrapped by timers here; the
+   package is not changed;
+3. the peak resident memory (``ru_maxrss``) of the process: every n runs in a
+   subprocess of its own, so the peaks are separate;
+4. the growth of the cost with the number of cells: the exponent of a least-squares fit
+   of log(time per step) against log(cells), for each dt.
+
+A size stops taking further steps at a dt once its measured steps there exceed
+``--budget`` seconds (at least one step per dt is always measured); the JSON file keeps
+how many were measured.
+
+Run:  python bench/bench_2d.py                      (about 15 minutes on 2 cores)
+      python bench/bench_2d.py --cells 64 --steps 2  (a quick check)
+      MKL_NUM_THREADS=2 python bench/bench_2d.py --cells 128 --results /tmp/mkl2.json
+Writes bench/results/bench_2d.json (or ``--results``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import functools
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from common import machine, write_results
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "bench" / "results" / "bench_2d.json"
+CASE = ROOT / "cases" / "shear_cell_2d.toml"
+SIDE = 0.02  # m: H = L, so the cells are square
+#: The timed parts of a step: (name, class path, method).
+PARTS = (("assemble", "granular_fv.model.engine2d.Engine2D", "assemble"),
+         ("jacobian_x", "granular_fv.model.engine2d.Engine2D", "_jacobian_x"),
+         ("residual_x", "granular_fv.model.cross_terms.CrossTerms", "residual"),
+         ("solve", "granular_fv.model.engine2d.Engine2D", "_solve"),
+         ("factorise", "granular_fv.numerics.sparse_solver.ReusedFactorisation",
+          "_factorise"))
+
+
+class PartTimers:
+    """Wall time spent in each wrapped method, outside calls already being timed by the
+    same timer (so the x residuals the Jacobian evaluates count as Jacobian)."""
+
+    def __init__(self):
+        self.seconds = {name: 0.0 for name, _, _ in PARTS}
+        self._inside_jacobian = False
+
+    def install(self) -> None:
+        import importlib
+
+        for name, path, method in PARTS:
+            module, _, cls_name = path.rpartition(".")
+            cls = getattr(importlib.import_module(module), cls_name)
+            setattr(cls, method, self._wrap(name, getattr(cls, method)))
+
+    def _wrap(self, name, func):
+        @functools.wraps(func)
+        def timed(*args, **kwargs):
+            if name == "residual_x" and self._inside_jacobian:
+                return func(*args, **kwargs)
+            if name == "jacobian_x":
+                self._inside_jacobian = True
+            start = time.perf_counter()
+            try:
+                return func(*args, **kwargs)
+            finally:
+                self.seconds[name] += time.perf_counter() - start
+                if name == "jacobian_x":
+                    self._inside_jacobian = False
+        return timed
+
+    def snapshot(self) -> dict:
+        return dict(self.seconds)
+
+
+def peak_memory_mib() -> float:
+    """Peak resident memory of this process [MiB] (Linux reports ru_maxrss in KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def measure_size(n: int, dts: list[float], steps: int, budget: float) -> dict:
+    """The transient of the n x n case: every step's time, sweeps, solver work and split."""
+    timers = PartTimers()
+    timers.install()
+    from granular_fv import load_case
+    from granular_fv.problems import problem_for
+
+    start = time.perf_counter()
+    case = load_case(CASE, overrides=[f"grid.ny={n}", f"grid.nx={n}", f"grid.length={SIDE}",
+                                      f"grid.height={SIDE}"])
+    problem = problem_for(case)
+    model = problem.model()
+    model.set_state(problem.initial_state(model))
+    scales = problem.field_scales()
+    setup = time.perf_counter() - start
+    solver = model.engine.solver
+    out = {"cells": n, "nx": n, "ny": n, "unknowns": 10 * n * n, "setup_s": setup,
+           "memory_after_setup_mib": peak_memory_mib(), "phases": []}
+    print(f"{n}x{n}: setup {setup:.2f} s, {peak_memory_mib():.0f} MiB", file=sys.stderr,
+          flush=True)
+    t = 0.0
+    for dt in dts:
+        phase = {"dt_s": dt, "steps": []}
+        spent = 0.0
+        for k in range(steps):
+            if k > 0 and spent > budget:
+                phase["stopped_by_budget"] = True
+                break
+            parts0, fact0, kry0 = timers.snapshot(), solver.factorisations, \
+                solver.krylov_iterations
+            t0 = time.perf_counter()
+            converged, sweeps, residual, update = model.step(dt, t + dt, scales)
+            wall = time.perf_counter() - t0
+            spent += wall
+            if converged:
+                t += dt
+            else:  # the time loop would cut the step; keep the last good state
+                model.set_state(model.engine.old)
+            parts = {name: timers.seconds[name] - parts0[name] for name in parts0}
+            record = {"t_s": t, "converged": bool(converged), "sweeps": int(sweeps),
+                      "wall_s": wall, "factorisations": solver.factorisations - fact0,
+                      "gmres_iterations": solver.krylov_iterations - kry0,
+                      "parts_s": parts, "other_s": wall - sum(parts[p] for p in
+                                                             ("assemble", "jacobian_x",
+                                                              "residual_x", "solve")),
+                      "peak_memory_mib": peak_memory_mib()}
+            phase["steps"].append(record)
+            print(f"{n}x{n} dt {dt:g}: step {k + 1} {'ok' if converged else 'FAILED'} "
+                  f"{wall:8.2f} s  sweeps {sweeps}  factorisations {record['factorisations']}"
+                  f"  GMRES {record['gmres_iterations']}  "
+                  + "  ".join(f"{p} {v:.2f}" for p, v in parts.items())
+                  + f"  {peak_memory_mib():.0f} MiB", file=sys.stderr, flush=True)
+        out["phases"].append(phase)
+    out["peak_memory_mib"] = peak_memory_mib()
+    out["load_average_at_end"] = list(os.getloadavg())
+    return out
+
+
+def summarise(steps: list[dict]) -> dict:
+    """Means over a phase's accepted steps (the split as seconds per step and as fractions
+    of the wall time); a failed step (the time loop would cut it; here it is taken again
+    from the same state at the same dt) is counted apart, with its wall time."""
+    ok = [s for s in steps if s["converged"]] or steps
+    wall = sum(s["wall_s"] for s in ok)
+    parts = {p: sum(s["parts_s"][p] for s in ok) for p in ok[0]["parts_s"]}
+    parts["other"] = sum(s["other_s"] for s in ok)
+    return {"measured_steps": len(steps), "accepted_steps": len(ok),
+            "s_per_step": wall / len(ok), "s_per_step_first": ok[0]["wall_s"],
+            "s_per_step_later": (float(np.mean([s["wall_s"] for s in ok[1:]]))
+                                 if len(ok) > 1 else None),
+            "sweeps_per_step": float(np.mean([s["sweeps"] for s in ok])),
+            "factorisations_per_step": float(np.mean([s["factorisations"] for s in ok])),
+            "gmres_iterations_per_step": float(np.mean([s["gmres_iterations"] for s in ok])),
+            "failed_steps": sum(not s["converged"] for s in steps),
+            "failed_s": sum(s["wall_s"] for s in steps if not s["converged"]),
+            "split_s_per_step": {p: v / len(ok) for p, v in parts.items()},
+            "split_fraction": {p: v / wall for p, v in parts.items()}}
+
+
+def run_in_subprocess(n: int, args) -> dict:
+    """``measure_size`` in a fresh Python, so that its ru_maxrss is the peak of that size."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "size.json"
+        cmd = [sys.executable, __file__, "--one", str(n), "--out", str(path),
+               "--steps", str(args.steps), "--budget", str(args.budget),
+               "--dt", *map(str, args.dt)]
+        proc = subprocess.run(cmd, cwd=ROOT / "bench")
+        if proc.returncode != 0:
+            return {"cells": n, "error": f"exit status {proc.returncode}"}
+        return json.loads(path.read_text())
+
+
+def growth(sizes: list[dict], dt_index: int, key: str = "s_per_step") -> float | None:
+    """Exponent b of time per step ~ cells^b (least squares in log-log)."""
+    pts = [(s["cells"] ** 2, s["phases"][dt_index][key]) for s in sizes
+           if "phases" in s and s["phases"][dt_index][key]]
+    if len(pts) < 2:
+        return None
+    x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def report(out: dict) -> None:
+    """Summaries of every phase, the growth exponents and the table, into ``out``."""
+    for size in out["sizes"]:
+        for k, phase in enumerate(size.get("phases", [])):
+            raw = {key: phase[key] for key in ("dt_s", "stopped_by_budget") if key in phase}
+            size["phases"][k] = {**raw, **summarise(phase["steps"]), "steps": phase["steps"]}
+    dts = [ph["dt_s"] for ph in next(s for s in out["sizes"] if "phases" in s)["phases"]]
+    out["growth_exponent"] = {f"dt={dt:g}": growth(out["sizes"], k)
+                              for k, dt in enumerate(dts)}
+    out["growth_exponent_later_steps"] = {
+        f"dt={dt:g}": growth(out["sizes"], k, "s_per_step_later")
+        for k, dt in enumerate(dts)}
+
+    print("\nper accepted step (steps: accepted/measured; a failed step's time is apart)")
+    print(f"{'cells':>9s} {'dt':>7s} {'steps':>5s} {'s/step':>8s} {'first':>8s} "
+          f"{'later':>8s} {'sweeps':>6s} {'fact':>4s} {'GMRES':>5s} {'assemble':>8s} "
+          f"{'jac_x':>7s} {'res_x':>7s} {'solve':>7s} {'(fact)':>7s} {'other':>7s} "
+          f"{'peak MiB':>8s}")
+    for s in out["sizes"]:
+        if "phases" not in s:
+            print(f"{s['cells']:>4d}²: {s['error']}")
+            continue
+        for ph in s["phases"]:
+            sp = ph["split_s_per_step"]
+            later = ph["s_per_step_later"]
+            print(f"{s['cells']:>4d}x{s['cells']:<4d} {ph['dt_s']:7.0e} "
+                  f"{ph['accepted_steps']:>2d}/{ph['measured_steps']:<2d} {ph['s_per_step']:8.2f} "
+                  f"{ph['s_per_step_first']:8.2f} "
+                  f"{later if later is not None else float('nan'):8.2f} "
+                  f"{ph['sweeps_per_step']:6.2f} {ph['factorisations_per_step']:4.2f} "
+                  f"{ph['gmres_iterations_per_step']:5.1f} {sp['assemble']:8.2f} "
+                  f"{sp['jacobian_x']:7.2f} "
+                  f"{sp['residual_x']:7.2f} {sp['solve']:7.2f} {sp['factorise']:7.2f} "
+                  f"{sp['other']:7.2f} {s['peak_memory_mib']:8.0f}")
+            if ph["failed_steps"]:
+                print(f"{'':9s} {'':7s} failed steps: {ph['failed_steps']}, "
+                      f"{ph['failed_s']:.2f} s")
+    for label, exps in (("all steps", out["growth_exponent"]),
+                        ("steps after the first", out["growth_exponent_later_steps"])):
+        print(f"growth exponent (time per step ~ cells^b), {label}: "
+              + ", ".join(f"{k}: {v:.2f}" if v is not None else f"{k}: -"
+                          for k, v in exps.items()))
+    print(f"load average at start {out['machine']['load_average']}, "
+          f"at end {out['machine_at_end']['load_average']}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--cells", type=int, nargs="+", default=[64, 128, 256],
+                        help="n of the n x n meshes")
+    parser.add_argument("--steps", type=int, default=3, help="steps at each dt")
+    parser.add_argument("--dt", type=float, nargs="+", default=[1e-4, 1e-3],
+                        help="the time steps, in order [s]")
+    parser.add_argument("--budget", type=float, default=600.0,
+                        help="seconds of steps per dt and size after which no further step "
+                             "is started")
+    parser.add_argument("--summarise", type=Path, metavar="JSON",
+                        help="only summarise the steps recorded in this results file again "
+                             "and rewrite it")
+    parser.add_argument("--results", type=Path, default=RESULTS,
+                        help="the results file (default bench/results/bench_2d.json)")
+    parser.add_argument("--one", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--out", type=Path, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.one is not None:
+        args.out.write_text(json.dumps(measure_size(args.one, args.dt, args.steps,
+                                                    args.budget)))
+        return
+    if args.summarise is not None:
+        out = json.loads(args.summarise.read_text())
+        report(out)
+        write_results(args.summarise, out)
+        return
+
+    command = " ".join(["python bench/bench_2d.py", *sys.argv[1:]])
+    out = {"command": command, "date": datetime.date.today().isoformat(),
+           "started": datetime.datetime.now().isoformat(timespec="seconds"),
+           "case": "cases/shear_cell_2d.toml, H = L = 0.02 m, n x n square cells",
+           "machine": machine(),
+           # PARDISO's threads: granular_fv sets MKL_NUM_THREADS=1 unless it is set already
+           "mkl_num_threads": os.environ.get("MKL_NUM_THREADS"), "sizes": []}
+    for n in args.cells:
+        out["sizes"].append(run_in_subprocess(n, args))
+    out["machine_at_end"] = {"load_average": machine()["load_average"]}
+    report(out)
+    write_results(args.results, out)
+
+
+if __name__ == "__main__":
+    main()
