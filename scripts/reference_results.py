@@ -72,7 +72,7 @@ def main() -> int:
         return 2
     records = json.loads(OUT.read_text())["cases"] if "--only" in sys.argv else {}
     records.update({name: case_result(*cases[name]) for name in names})
-    records = {name: records[name] for name in cases}
+    records = {name: records[name] for name in cases if name in records}
     OUT.write_text(json.dumps({"generated_by": "scripts/reference_results.py",
                                "cases": records}, indent=1) + "\n")
     for name in names:
