@@ -2,7 +2,7 @@
 
 Runs the case (or reads its file), computes the hold-up per unit length
 rho_p int nu dy at each x and the amplitudes of its modes m = 1, 2, 3 relative to the mean,
-fits their growth rates over the second half of the run, and draws
+fits their growth rates from 0.5 s until they reach round-off, and draws
 docs/figures/chute_2d_waves.png (and .json).  About 8 minutes at the case's size:
 
     python scripts/chute_waves_2d.py [--file run.h5] [--set run.t_end=2 ...]
@@ -25,6 +25,9 @@ from granular_fv.io.modes import fit_growth, fourier_amplitudes  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "figures"
+#: The fits start here [s] (after the start-up) and end where a mode reaches round-off.
+WINDOW_START = 0.5
+ROUND_OFF = 1e-12
 
 
 def measure(path: Path) -> dict:
@@ -34,11 +37,15 @@ def measure(path: Path) -> dict:
     holdup = ds["nu"].values.sum(axis=1) * dy  # (nt, nx): int nu dy [m]
     relative = fourier_amplitudes(holdup[:, None, :], (1, 2, 3)) / holdup.mean(axis=1)[:, None]
     u = (ds["nu"].values * ds["vx"].values).sum(axis=(1, 2)) / ds["nu"].values.sum(axis=(1, 2))
-    half = t[len(t) // 2]
+    rates, windows = [], []
+    for k in range(3):  # from 0.5 s to the last snapshot above round-off (1e-12)
+        above = np.flatnonzero(relative[:, k] > ROUND_OFF)
+        end = float(t[above[-1]]) if above.size else float(t[-1])
+        windows.append((WINDOW_START, end))
+        rates.append(fit_growth(t, relative[:, k], WINDOW_START, end))
     return {"time": t.tolist(), "relative_amplitudes": relative.tolist(),
-            "depth_averaged_velocity": u.tolist(),
-            "rates": [fit_growth(t, relative[:, k], half) for k in range(3)],
-            "window_start": float(half), "status": ds.attrs.get("status", "")}
+            "depth_averaged_velocity": u.tolist(), "rates": rates, "windows": windows,
+            "status": ds.attrs.get("status", "")}
 
 
 def main() -> None:
@@ -55,7 +62,7 @@ def main() -> None:
     result = measure(path)
     print("hold-up modes m = 1, 2, 3: relative amplitude at the end "
           + ", ".join(f"{a:.3g}" for a in result["relative_amplitudes"][-1])
-          + "; growth rates over the second half " + ", ".join(f"{r:.4g}" for r in result["rates"])
+          + "; growth rates " + ", ".join(f"{r:.4g}" for r in result["rates"])
           + " 1/s")
     (FIGURES / "chute_2d_waves.json").write_text(json.dumps(result, indent=1))
     t = np.array(result["time"])
