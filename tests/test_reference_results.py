@@ -43,7 +43,7 @@ def test_bundled_case_reproduces_its_reference(name):
     scales["dpdy"] = max(scales["dpdy"], scales["p"] * cells / _height(name))
     for field, expected in fields.items():
         got = np.asarray(now["fields"][field])
-        if field == "theta" and fields["S"][0] < 1e-8:
+        if field == "theta" and np.ravel(fields["S"])[0] < 1e-8:
             continue  # undefined for an isotropic A
         assert np.max(np.abs(got - expected)) <= 1e-10 * (scales[field] or 1.0), field
 

@@ -114,8 +114,9 @@ def _decay_of_the_gradient_mode(tmp_path, overrides):
     from granular_fv.physics.stability import growth_rates
 
     case = load_case(CASES / "shear_cell_2d.toml", overrides=overrides)
-    run(case, tmp_path / "cell.h5", quiet=True)
-    ds = open_snapshots(tmp_path / "cell.h5")
+    path = tmp_path / f"cell_{case.grid.ny}x{case.grid.nx}.h5"
+    run(case, path, quiet=True)
+    ds = open_snapshots(path)
     h = case.grid.height
     a1 = gradient_mode_amplitude(ds["nu"].values, ds.y.values, h)
     sigma = growth_rates(case.material_model(), case.orientation_model(), case.flow.nu,
