@@ -143,3 +143,20 @@ def test_2d_snapshot_stresses_of_a_uniform_state_are_the_1d_ones():
                                    rtol=1e-12, atol=1e-12 * np.max(np.abs(f1[name])))
     for name in w1:
         np.testing.assert_allclose(w2[name], w1[name], rtol=1e-12, atol=1e-12)
+
+
+def test_a_bad_2d_state_is_named_by_field_time_step_and_position():
+    from granular_fv.errors import DivergenceError
+
+    case = load_case(CASES / "shear_cell_2d.toml", overrides=["grid.ny=10", "grid.nx=8",
+                                                              "grid.length=0.04"])
+    problem = problem_for(case)
+    model = problem.model()
+    q = problem.initial_state(model)
+    g = model.engine.geometry
+    q[TEMP, 3 * g.nx + 5] = -1.0  # row j = 3, column i = 5
+    with pytest.raises(DivergenceError) as err:
+        model.check(q, 0.25, 17)
+    text = str(err.value)
+    assert "T" in text and "0.25" in text and "17" in text
+    assert f"x = {g.x[5]:.6g} m" in text and f"y = {g.y[3]:.6g} m" in text
