@@ -51,7 +51,6 @@ class Base:
 
     q0: np.ndarray  # (NF, ny, nx)
     grad_y: np.ndarray  # L_y at the cells (ny, nx, 3, 3), the columns' reconstruction
-    psi: np.ndarray  # Eq. 10 relaxation at the cells (ny, nx) (unused by X: psi cancels)
 
 
 def _deformation(grad):

@@ -30,7 +30,7 @@ import scipy.sparse.linalg
 
 from granular_fv.model.cross_terms import Base, CrossTerms
 from granular_fv.model.engine import CHANGE_FRACTION, UPDATE_FLOOR, Engine
-from granular_fv.numerics.fields import DPDY, NF, NU
+from granular_fv.numerics.fields import DPDY, NF, NU, TEMP
 from granular_fv.numerics.geometry2d import Geometry2D, periodic_colouring
 from granular_fv.numerics.sparse_solver import ReusedFactorisation
 
@@ -43,7 +43,7 @@ JACOBIAN_SWEEPS = 4
 #: The sweep test of 2D meshes leaves out cells below this multiple of nu_vacuum.
 VACUUM_FACTOR = 10.0
 #: Fields X depends on through the pressure (nu, T): their stencil reaches two cells in x.
-WIDE_FIELDS = (NU, 3)
+WIDE_FIELDS = (NU, TEMP)
 
 
 class Engine2D:
@@ -106,7 +106,7 @@ class Engine2D:
         """The columns' matrix and right-hand side (block order, FiPy's sign convention,
         per unit length along x) and the x terms' base at q0."""
         g, col = self.geometry, self.column
-        blocks, rhs, grads, psis, its, transients = [], [], [], [], [], []
+        blocks, rhs, grads, transients = [], [], [], []
         for q_c, old_c in zip(self.columns(q0), self.columns(old), strict=True):
             col.set_state(old_c)
             col.q.updateOld()
@@ -115,11 +115,8 @@ class Engine2D:
             blocks.append(matrix)
             rhs.append(b)
             grads.append(it.grad)
-            psis.append(it.psi)
-            its.append(it)
             transients.append(np.array(col.system.transient))
-        base = Base(q0=g.grid(q0), grad_y=np.stack(grads, axis=1), psi=np.stack(psis, axis=1))
-        self.iterates = its  # the columns' iterates (diagnostics use them)
+        base = Base(q0=g.grid(q0), grad_y=np.stack(grads, axis=1))
         # the transient coefficients m (NF, n), flat cell order
         self.transient = g.flat(np.stack(transients, axis=-1))
         return scipy.sparse.block_diag(blocks, format="csr"), np.concatenate(rhs), base
