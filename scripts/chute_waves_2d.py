@@ -3,7 +3,7 @@
 Runs the case (or reads its file), computes the hold-up per unit length
 rho_p int nu dy at each x and the amplitudes of its modes m = 1, 2, 3 relative to the mean,
 fits their growth rates from 0.5 s until they reach round-off, and draws
-docs/figures/chute_2d_waves.png (and .json).  About 8 minutes at the case's size:
+docs/figures/chute_2d_waves.png (and .json).  About 6 minutes at the case's size:
 
     python scripts/chute_waves_2d.py [--file run.h5] [--set run.t_end=2 ...]
 """
