@@ -7,7 +7,7 @@ compares the first with the leading eigenvalue of M(k = pi/H)
 (granular_fv/physics/stability.py) at the same material, volume fraction and shear rate;
 backward Euler at the run's step dt decays a mode of rate sigma at -ln(1 - sigma dt)/dt per
 unit time, which is quoted too.  Draws docs/figures/shear_cell_2d_growth.png and writes
-docs/figures/shear_cell_2d_growth.json.  About 8 minutes at the case's size:
+docs/figures/shear_cell_2d_growth.json.  About 2.5 minutes at the case's size:
 
     python scripts/growth_2d.py [--file run.h5] [--set grid.ny=10 ...] [--start 1.0]
 """
