@@ -2,7 +2,7 @@
 
 Runs the case (or reads its file), computes the hold-up per unit length
 rho_p int nu dy at each x and the amplitudes of its modes m = 1, 2, 3 relative to the mean,
-fits their growth rates from 0.5 s until they reach round-off, and draws
+fits their growth rates from 0.3 s until they reach round-off, and draws
 docs/figures/chute_2d_waves.png (and .json).  About 6 minutes at the case's size:
 
     python scripts/chute_waves_2d.py [--file run.h5] [--set run.t_end=2 ...]
@@ -26,8 +26,8 @@ from granular_fv.io.modes import fit_growth, fourier_amplitudes  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "figures"
 #: The fits start here [s] (after the start-up) and end where a mode reaches round-off.
-WINDOW_START = 0.5
-ROUND_OFF = 1e-12
+WINDOW_START = 0.3
+ROUND_OFF = 1e-13
 
 
 def measure(path: Path) -> dict:
@@ -38,7 +38,7 @@ def measure(path: Path) -> dict:
     relative = fourier_amplitudes(holdup[:, None, :], (1, 2, 3)) / holdup.mean(axis=1)[:, None]
     u = (ds["nu"].values * ds["vx"].values).sum(axis=(1, 2)) / ds["nu"].values.sum(axis=(1, 2))
     rates, windows = [], []
-    for k in range(3):  # from 0.5 s to the last snapshot above round-off (1e-12)
+    for k in range(3):  # from 0.3 s to the last snapshot above round-off (1e-13)
         above = np.flatnonzero(relative[:, k] > ROUND_OFF)
         end = float(t[above[-1]]) if above.size else float(t[-1])
         windows.append((WINDOW_START, end))
