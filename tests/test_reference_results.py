@@ -8,7 +8,8 @@ except for the two quantities that vanish in the continuous steady state and
 are round-off-sized residues of the pressure smoothing there: v_y is measured
 on the velocity scale (the largest |v_x|, |v_y|) and G = dp/dy on the pressure
 scale per cell, max p / dy; components that vanish identically (A_xz) are
-measured against 1.
+measured against 1; theta where the director is well defined (S > 0.01).
+The 2D cases take minutes each and are marked slow.
 """
 
 import json
@@ -22,6 +23,10 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from reference_results import OUT, bundled_cases, case_result  # noqa: E402
 
 REFERENCE = json.loads(OUT.read_text())["cases"]
+#: theta is compared where S exceeds this: the director of a nearly isotropic A turns by
+#: about dA/S, so round-off in A (the 2D solver's PARDISO is reproducible to round-off, not
+#: bit for bit) moves theta of the chute's spheres (S ~ 0.003) by 1e-9 degree.
+WELL_DEFINED_DIRECTOR = 0.01
 CASES = bundled_cases()
 
 
@@ -41,11 +46,13 @@ def test_bundled_case_reproduces_its_reference(name):
     scales["vx"] = scales["vy"] = max(scales["vx"], scales["vy"])
     cells = len(fields["nu"])
     scales["dpdy"] = max(scales["dpdy"], scales["p"] * cells / _height(name))
+    aligned = np.asarray(fields["S"]) > WELL_DEFINED_DIRECTOR
     for field, expected in fields.items():
         got = np.asarray(now["fields"][field])
-        if field == "theta" and np.ravel(fields["S"])[0] < 1e-8:
-            continue  # undefined for an isotropic A
-        assert np.max(np.abs(got - expected)) <= 1e-10 * (scales[field] or 1.0), field
+        if field == "theta":  # where the director is well defined (A itself is compared)
+            got, expected = got[aligned], expected[aligned]
+        assert np.max(np.abs(got - expected), initial=0.0) <= 1e-10 * (scales[field] or 1.0), \
+            field
 
 
 def _height(name) -> float:
