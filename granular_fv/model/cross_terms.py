@@ -136,7 +136,7 @@ class CrossTerms:
                 out[row] -= self.orientation_diffusivity * g.x_divergence(
                     g.x_face_difference(q[row]))
         grad_y, grad_x = self.grad_y(q, base), self.grad_x(q)
-        self._x_face_fluxes(q, grad_y, out)
+        self._x_face_fluxes(q, grad_y, cc["pressure"], out)
         self._y_face_cross_fluxes(q, out)
         # local terms with the full L: the working's change and Eq. 10's L_x part
         a = _a_tensor(q)
@@ -151,12 +151,13 @@ class CrossTerms:
             out -= source
         return out
 
-    def _x_face_fluxes(self, q, grad_y, out) -> None:
-        """The stress and heat fluxes through the x-faces, full L there."""
+    def _x_face_fluxes(self, q, grad_y, pressure, out) -> None:
+        """The stress and heat fluxes through the x-faces, full L there (``pressure`` p at
+        the cells)."""
         g, m = self.geometry, self.material
         state_f = g.x_face_average(q)
         c = closures.kinetic_coefficients(state_f[NU], state_f[TEMP], m)
-        p_over_t = closures.pressure(q[NU], q[TEMP], m) / q[TEMP]
+        p_over_t = pressure / q[TEMP]
         p_f = g.x_face_average(p_over_t) * state_f[TEMP]  # (rho pf)_f T_f, as along y
         grad = np.zeros(state_f.shape[1:] + (3, 3))
         grad[..., 0, 0] = g.x_face_difference(q[VX])

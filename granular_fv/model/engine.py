@@ -47,6 +47,7 @@ from granular_fv.model.boundaries import (
     stack_closures,
 )
 from granular_fv.model.iterate import Iterate
+from granular_fv.model.mass import apply_floor, restore_total
 from granular_fv.model.reconstruction import Reconstruction
 from granular_fv.model.viscous import ViscousFlux
 from granular_fv.numerics.fields import A_ROWS, NF, NU, TEMP, VX, VY
@@ -305,11 +306,9 @@ class Engine:
     def _apply_floor(self, q1: np.ndarray) -> np.ndarray:
         """Hold nu >= ``nu_floor`` (when set) in an iterate; the volume fraction added is
         summed in ``floor_mass`` and taken back by the exact-mass step."""
-        floor = self.sweep_settings.nu_floor
-        if floor > 0.0 and np.any(q1[NU] < floor):
-            low = q1[NU] < floor
-            self.floor_mass += float(np.sum(floor - q1[NU][low]))
-            q1[NU][low] = floor
+        added = apply_floor(q1[NU], self.sweep_settings.nu_floor)
+        if added > 0.0:
+            self.floor_mass += added
             self.q.setValue(q1)
         return q1
 
@@ -338,13 +337,8 @@ class Engine:
         target = self.q.old.value[NU].sum()
         if self.source is not None:
             target += dt * self.source(t_new, g.y)[NU].sum()
-        shift = (target - q1[NU].sum()) / g.n
-        self.max_mass_correction = max(self.max_mass_correction,
-                                       abs(shift) / max(abs(target) / g.n, 1e-300))
-        if self.sweep_settings.nu_floor > 0.0:  # proportional: keeps nu above the floor
-            q1[NU] *= target / q1[NU].sum()
-        else:
-            q1[NU] += shift
+        correction = restore_total(q1[NU], target, self.sweep_settings.nu_floor > 0.0)
+        self.max_mass_correction = max(self.max_mass_correction, correction)
         self.q.setValue(q1)
 
     def step(self, dt: float, t_new: float, scales: np.ndarray):

@@ -30,6 +30,7 @@ import scipy.sparse.linalg
 
 from granular_fv.model.cross_terms import Base, CrossTerms
 from granular_fv.model.engine import CHANGE_FRACTION, UPDATE_FLOOR, Engine
+from granular_fv.model.mass import apply_floor, restore_total
 from granular_fv.numerics.fields import DPDY, NF, NU, TEMP
 from granular_fv.numerics.geometry2d import Geometry2D, periodic_colouring
 from granular_fv.numerics.sparse_solver import ReusedFactorisation
@@ -62,9 +63,7 @@ class Engine2D:
         g1 = column.geometry
         self.geometry = g = Geometry2D(nx, g1.n, length, g1.height)
         self.material = column.material
-        self.orientation = column.orientation
         self.energy_closure = column.energy_closure
-        self.boundaries = column.boundaries
         self.sweep_settings = column.sweep_settings
         self.source = source
         self.cross = CrossTerms(g, column.material, column.phi, column.sweep_settings.smoothing,
@@ -121,6 +120,12 @@ class Engine2D:
         self.transient = g.flat(np.stack(transients, axis=-1))
         return scipy.sparse.block_diag(blocks, format="csr"), np.concatenate(rhs), base
 
+    def cell_pressure_gradient(self, q: np.ndarray) -> np.ndarray:
+        """G = dp/dy at the cells (ny, nx) of a state (NF, ny, nx), column by column as the
+        1D engine defines it (:meth:`Engine.cell_pressure_gradient`)."""
+        return np.stack([self.column.cell_pressure_gradient(q[:, :, i])
+                         for i in range(self.geometry.nx)], axis=-1)
+
     def _source(self, t: float):
         if self.source is None:
             return None
@@ -165,19 +170,14 @@ class Engine2D:
         out[:] = solution[self._block_index]
         return out
 
-    def _restore_total_mass(self, q1, dt, t_new) -> None:
-        """Set the total of nu over the box from the exact conservation law."""
+    def _restore_total_mass(self, q1, dt, source) -> None:
+        """Set the total of nu over the box from the exact conservation law (mass moves
+        between columns: the 1D engine's exact-mass step, over the whole box)."""
         target = self.old[NU].sum()
-        source = self._source(t_new)
         if source is not None:
             target += dt * source[NU].sum()
-        total = q1[NU].sum()
-        self.max_mass_correction = max(self.max_mass_correction,
-                                       abs(target - total) / max(abs(target), 1e-300))
-        if self.sweep_settings.nu_floor > 0.0:
-            q1[NU] *= target / total
-        else:
-            q1[NU] += (target - total) / self.geometry.n
+        correction = restore_total(q1[NU], target, self.sweep_settings.nu_floor > 0.0)
+        self.max_mass_correction = max(self.max_mass_correction, correction)
 
     def step(self, dt: float, t_new: float, scales: np.ndarray):
         """Backward-Euler step to t_new, as :meth:`Engine.step` (same sweep test)."""
@@ -188,6 +188,7 @@ class Engine2D:
         if dt != self._last_dt:  # the factorisation of the last step serves steps of its dt
             self.solver.reset()
             self._last_dt = dt
+        source = self._source(t_new)  # the same at every sweep of the step
         for sweep in range(1, settings.max_sweeps + 1):
             q0 = self.q.copy()
             matrix, rhs, base = self.assemble(q0, self.old, t_new, dt)
@@ -195,7 +196,6 @@ class Engine2D:
             if self._jacobian is None:
                 self._jacobian = self._jacobian_x(q0, base, x0, scales)
             jac = self._jacobian
-            source = self._source(t_new)
             if source is not None:
                 x0 = x0 - source
             q0b = self._to_blocks(q0)
@@ -208,15 +208,14 @@ class Engine2D:
             except RuntimeError as err:  # singular
                 log.debug("sweep %d: the linear solve failed (%s)", sweep, err)
                 return self._failed(sweep, residual, np.inf)
-            q1 = self._apply_floor(q1)
+            self.floor_mass += apply_floor(q1[NU], settings.nu_floor)
             self.q = q1
             if not self.column._admissible_iterate(q1):
                 return self._failed(sweep, residual, np.inf)
             update = float(np.max(self._update(q0, q1) / scales[:, None]))
             change = float(np.max(np.abs(q1 - self.old) / scales[:, None]))
             if update < max(UPDATE_FLOOR, min(settings.tolerance, CHANGE_FRACTION * change)):
-                self._restore_total_mass(q1, dt, t_new)
-                self.q = q1
+                self._restore_total_mass(q1, dt, source)
                 if sweep > JACOBIAN_SWEEPS:
                     self._jacobian = None
                 return True, sweep, residual, update
@@ -240,11 +239,3 @@ class Engine2D:
         if vacuum > 0.0:
             change[:, (q0[NU] <= vacuum) | (q1[NU] <= vacuum)] = 0.0
         return change
-
-    def _apply_floor(self, q1):
-        floor = self.sweep_settings.nu_floor
-        if floor > 0.0 and np.any(q1[NU] < floor):
-            low = q1[NU] < floor
-            self.floor_mass += float(np.sum(floor - q1[NU][low]))
-            q1[NU][low] = floor
-        return q1

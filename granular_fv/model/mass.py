@@ -73,3 +73,24 @@ def add_mass(engine, system, it) -> None:
     it.mass_flux = rho * (nu_f * vy_f * interior + smooth_flux)
     it.mass_flux_divergence = g.divergence(it.mass_flux)
 
+
+def apply_floor(nu: np.ndarray, floor: float) -> float:
+    """Hold nu >= floor (when floor > 0), in place; returns the volume fraction added."""
+    if floor <= 0.0 or not np.any(nu < floor):
+        return 0.0
+    low = nu < floor
+    added = float(np.sum(floor - nu[low]))
+    nu[low] = floor
+    return added
+
+
+def restore_total(nu: np.ndarray, target: float, proportional: bool) -> float:
+    """Set the sum of nu (uniform cells) to target, in place: by a uniform shift, or, to
+    keep nu above a floor, proportionally.  Returns the relative correction applied."""
+    shift = (target - nu.sum()) / nu.size
+    correction = abs(shift) / max(abs(target) / nu.size, 1e-300)
+    if proportional:
+        nu *= target / nu.sum()
+    else:
+        nu += shift
+    return correction

@@ -42,8 +42,7 @@ def seeded_state(engine, profile: np.ndarray, amplitude: float, modes: int,
         xi = seeded_perturbation(g.x, g.y, g.length, g.height, modes, seed)
         nu = q[NU] * (1.0 + amplitude * xi)
         q[NU] = nu * (q[NU].sum() / nu.sum())
-    for i in range(g.nx):
-        q[DPDY, :, i] = engine.column.cell_pressure_gradient(q[:, :, i])
+    q[DPDY] = engine.cell_pressure_gradient(q)
     return g.flat(q)
 
 

@@ -110,8 +110,7 @@ def verification_engine_2d(n: int, state: ManufacturedState2D = ManufacturedStat
     g = engine.geometry
     q = np.zeros((NF, g.ny, g.nx))
     q[:DPDY] = state.fields(g.x, g.y)[0]
-    for i in range(g.nx):
-        q[DPDY, :, i] = column.cell_pressure_gradient(q[:, :, i])
+    q[DPDY] = engine.cell_pressure_gradient(q)
     engine.set_state(g.flat(q))
     return engine
 
