@@ -86,6 +86,17 @@ def process_times(argv, root: Path, cwd: Path) -> tuple[float, float]:
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+def compile_tree(root: Path) -> None:
+    """Compile the package of the tree ``root`` to bytecode, as README's installation does
+    (``python -m compileall -q granular_fv``): with PYTHONDONTWRITEBYTECODE set, Python
+    would otherwise compile every module again in every process."""
+    import subprocess
+    import sys
+
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(root / "granular_fv")],
+                   check=True, stdout=subprocess.DEVNULL)
+
+
 def compare_processes(commands: dict, trees: dict, repeat: int, cwd: Path) -> dict:
     """Whole-process times of each command (name -> argv, ``{tree}`` replaced by the tree's
     root) in each tree (label -> root), alternating the trees run by run; the median and
@@ -130,13 +141,19 @@ def process_benchmark(script: str, commands: dict, out: Path, repeat: int, **rec
     """Run :func:`compare_processes` for ``commands`` in a temporary directory, in this tree
     and the baseline of :func:`trees_from_argv`, and write its record (with ``record``)."""
     import datetime
+    import sys
     import tempfile
 
     trees = trees_from_argv()
+    compiled = "--source-only" not in sys.argv
+    if compiled:
+        for root in trees.values():
+            compile_tree(root)
     start = machine()
     with tempfile.TemporaryDirectory() as tmp:
         result = compare_processes(commands, trees, repeat, Path(tmp))
-    write_results(out, {"command": f"python bench/{script}",
+    write_results(out, {"command": " ".join([f"python bench/{script}", *sys.argv[1:]]),
+                        "bytecode_compiled": compiled,
                         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
                         "machine": start, "load_average_at_end": machine()["load_average"],
                         "trees": {k: str(v) for k, v in trees.items()}, **record,

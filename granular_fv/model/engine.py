@@ -222,12 +222,10 @@ class Engine:
 
     # -- the discrete operator ----------------------------------------------
 
-    def assemble(self, q0: np.ndarray, t_new: float, dt: float | None = None) -> Iterate:
-        """Refresh every coefficient array from the iterate q0 (NF, n).
-
-        Returns the :class:`~granular_fv.model.iterate.Iterate`: the face and
-        cell quantities of the exact discrete operator at q0 (diagnostics use it).
-        """
+    def iterate(self, q0: np.ndarray, t_new: float, dt: float | None = None) -> Iterate:
+        """The :class:`~granular_fv.model.iterate.Iterate` at q0 (NF, n): the face and cell
+        quantities of the discrete operator there, from which the laws assemble and the
+        diagnostics evaluate it."""
         m = self.material
         batch, neighbours, steps = wall_cells.perturbed_states(self.geometry, q0,
                                                                self._scale_hint)
@@ -241,15 +239,23 @@ class Engine:
         self.reconstruction.neighbour_slip_slopes = slopes[k:]
         qf = self.reconstruction.face_state(q0, slip=wall.slip_face_velocity)
         face_closures = closures.kinetic_coefficients(qf[NU], qf[TEMP], m, slopes=True)
+        cell_closures = closures.kinetic_coefficients(q0[NU], q0[TEMP], m, slopes=True)
+        rho_temp = m.density * q0[TEMP]
         it = Iterate(q0=q0, old=self.q.old.value, dt=dt, t_new=t_new, face=qf,
                      viscous=self.viscous.combine(face_closures["shear_viscosity"],
                                                   face_closures["bulk_viscosity"], qf[A_ROWS]),
                      grad=self.reconstruction.velocity_gradient(q0, qf),
                      psi=self.orientation.relaxation(q0[NU], m.aspect_ratio),
-                     cell_closures=closures.kinetic_coefficients(q0[NU], q0[TEMP], m,
-                                                                 slopes=True),
-                     face_closures=face_closures, wall=wall, wall_batch=wall_batch,
-                     wall_states=batch, wall_steps=steps)
+                     cell_closures=cell_closures, face_closures=face_closures, wall=wall,
+                     wall_batch=wall_batch, wall_states=batch, wall_steps=steps,
+                     pressure_factor=cell_closures["pressure"] / rho_temp,
+                     pressure_factor_slope=cell_closures["d_pressure"] / rho_temp)
+        return it
+
+    def assemble(self, q0: np.ndarray, t_new: float, dt: float | None = None) -> Iterate:
+        """Refresh every coefficient array from the iterate q0 (NF, n); returns its
+        :meth:`iterate`."""
+        it = self.iterate(q0, t_new, dt)
         system = LinearSystem(self.geometry, NF)
         for law in LAWS:
             law(self, system, it)
@@ -343,13 +349,13 @@ class Engine:
 
     def face_shear_stress(self, q: np.ndarray, it: Iterate | None = None) -> np.ndarray:
         """tau at every face, the discrete x-momentum flux (:mod:`~.diagnostics`)."""
-        return diagnostics.face_shear_stress(self, q, self.assemble(q, 0.0) if it is None else it)
+        return diagnostics.face_shear_stress(self, q, self.iterate(q, 0.0) if it is None else it)
 
     def face_normal_stress(self, q: np.ndarray, it: Iterate | None = None) -> np.ndarray:
         """sigma_yy at every face, the discrete y-momentum flux (:mod:`~.diagnostics`)."""
-        return diagnostics.face_normal_stress(self, q, self.assemble(q, 0.0) if it is None
+        return diagnostics.face_normal_stress(self, q, self.iterate(q, 0.0) if it is None
                                               else it)
 
     def wall_diagnostics(self, q: np.ndarray, it: Iterate | None = None) -> dict:
         """Wall quantities (:func:`~granular_fv.model.diagnostics.wall_diagnostics`)."""
-        return diagnostics.wall_diagnostics(self, q, self.assemble(q, 0.0) if it is None else it)
+        return diagnostics.wall_diagnostics(self, q, self.iterate(q, 0.0) if it is None else it)

@@ -13,7 +13,7 @@ from granular_fv.model.boundaries import WallClosures
 class Iterate:
     """The linearisation point of a sweep and the quantities shared by the laws.
 
-    Built by :meth:`granular_fv.model.engine.Engine.assemble`; the mass law adds
+    Built by :meth:`granular_fv.model.engine.Engine.iterate`; the mass law adds
     the mass flux (it carries the pressure smoothing), which momentum, energy
     and orientation transport with.
     """
@@ -32,7 +32,7 @@ class Iterate:
     wall_batch: WallClosures  # the same for the batch of perturbed wall-cell states
     wall_states: np.ndarray  # that batch (NF, 2, 1 + k)
     wall_steps: np.ndarray  # its steps (k, 2)
-    pressure_factor: np.ndarray | None = None  # p/(rho_p T) at the cells (mass law)
-    pressure_factor_slope: np.ndarray | None = None  # its nu-derivative (mass law)
+    pressure_factor: np.ndarray  # f1 = p/(rho_p T) at the cells
+    pressure_factor_slope: np.ndarray  # its nu-derivative
     mass_flux: np.ndarray | None = None  # rho_p (nu v_y + F) at the faces [kg/(m^2 s)]
     mass_flux_divergence: np.ndarray | None = None  # its cell divergence

@@ -30,7 +30,7 @@ def upwind_face_values(geometry, cell: np.ndarray, velocity_f: np.ndarray) -> np
 
 
 def add_mass(engine, system, it) -> None:
-    """Mass balance rows; sets ``it.pressure_factor`` (and its slope) and ``it.mass_flux``."""
+    """Mass balance rows; sets ``it.mass_flux`` and its divergence."""
     g, m = engine.geometry, engine.material
     rho, q0 = m.density, it.q0
     nu, temp = q0[NU], q0[TEMP]
@@ -49,9 +49,8 @@ def add_mass(engine, system, it) -> None:
         system.convection[NU, NU] += vy_f * interior
         system.convection[NU, VY] += nu_f * interior
         system.source[NU] += g.divergence(nu_f * vy_f * interior)
-    cc = it.cell_closures
-    p = cc["pressure"]
-    pf, dpf = p / (rho * temp), cc["d_pressure"] / (rho * temp)
+    p = it.cell_closures["pressure"]
+    pf, dpf = it.pressure_factor, it.pressure_factor_slope
     p_nu_f = g.face_average(rho * temp * dpf)
     c_temp_f = g.face_average(rho * pf)
     # pressure smoothing (Rhie & Chow 1983): F = -D [dp/dy|compact - mean of the
@@ -68,7 +67,6 @@ def add_mass(engine, system, it) -> None:
     system.source[NU] += g.divergence(d_smooth * (g.face_difference(p)
                                                   - p_nu_f * g.face_difference(nu)
                                                   - c_temp_f * g.face_difference(temp)))
-    it.pressure_factor, it.pressure_factor_slope = pf, dpf
     it.mass_flux = rho * (nu_f * vy_f * interior + smooth_flux)
     it.mass_flux_divergence = g.divergence(it.mass_flux)
 

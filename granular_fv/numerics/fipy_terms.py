@@ -28,6 +28,8 @@ import scipy.sparse  # noqa: E402
 from fipy.matrices.scipyMatrix import _ScipyMeshMatrix  # noqa: E402
 from fipy.terms.nonDiffusionTerm import _NonDiffusionTerm  # noqa: E402
 
+from granular_fv.numerics.banded_solver import BandedLUSolver  # noqa: E402
+
 
 class FullyImplicitSourceTerm(fipy.ImplicitSourceTerm):
     """``+coeff . var`` on the right-hand side with every (i, j) entry implicit."""
@@ -58,13 +60,15 @@ class CoupledCentralConvectionTerm(fipy.CentralDifferenceConvectionTerm):
 
 
 def linear_solver(tolerance: float = 1e-12, iterations: int = 3):
-    """The linear solver of every sweep: SuperLU (scipy) with iterative refinement.
+    """The linear solver of every sweep: FiPy's LU solver with iterative refinement, on
+    the banded LU of the cell-major matrix (:class:`~granular_fv.numerics.banded_solver.
+    BandedLUSolver`; SuperLU where the band is wide).
 
     FiPy 4 changed defaults (tolerance 1e-5 on the RHS criterion, which can
     skip the solve when the initial guess is good), so tolerance, criterion
     and iterations are set explicitly.
     """
-    return fipy.LinearLUSolver(tolerance=tolerance, criterion="RHS", iterations=iterations)
+    return BandedLUSolver(tolerance=tolerance, criterion="RHS", iterations=iterations)
 
 
 class BlockFiniteVolumeTerm(_NonDiffusionTerm):

@@ -126,7 +126,7 @@ class EngineModel:
         """State and derived fields (each (n,)) and wall quantities (each (2,), the means
         over the mesh's columns), from one evaluation of the discrete operator."""
         e = self.engine
-        it = e.assemble(q, t)
+        it = e.iterate(q, t)
         out = {name: q[k] for k, name in enumerate(ENGINE_FIELDS)}
         # tau and sigma_yy: the means of the discrete momentum fluxes on the cell's faces
         g = e.geometry

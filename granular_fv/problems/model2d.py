@@ -86,7 +86,7 @@ class EngineModel2D(EngineModel):
         q = np.asarray(q, float)
         qg = g.grid(q)
         m = e.material
-        it = columns.assemble(q, t)
+        it = columns.iterate(q, t)
         face_tau = columns.face_shear_stress(q, it).reshape(g.ny + 1, g.nx)
         face_sigma = columns.face_normal_stress(q, it).reshape(g.ny + 1, g.nx)
         grad_y = it.grad.reshape(g.ny, g.nx, 3, 3)

@@ -11,19 +11,23 @@ walls the steady state is exactly the homogeneous one (tests/test_shear_cell.py)
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from granular_fv.io.case import CaseError
 from granular_fv.io.snapshot_fields import WALL_FIELDS, WALLS
 from granular_fv.model.boundaries import WallCondition
 from granular_fv.model.engine import Engine, SweepSettings
-from granular_fv.model.engine2d import Engine2D
-from granular_fv.model.steady import SteadySettings, SteadySolution, solve
 from granular_fv.numerics.fields import A_ROWS, DPDY, ENGINE_FIELDS, NU, TEMP, VX, VY
 from granular_fv.physics.closures import pressure
 from granular_fv.problems.base import EngineModel, Problem, field_means
-from granular_fv.problems.homogeneous_shear import HomogeneousShear, SteadyStateError
-from granular_fv.problems.model2d import EngineModel2D, seeded_state
+
+if TYPE_CHECKING:
+    from granular_fv.model.steady import SteadySettings, SteadySolution
+
+# The 2D engine, the direct steady solve and the homogeneous reference are imported
+# where a case uses them: a 1D transient run loads none of them.
 
 
 def walls_from_case(case, speeds=None) -> tuple[WallCondition, WallCondition]:
@@ -95,6 +99,9 @@ class ShearCellProblem(Problem):
     def model(self) -> EngineModel:
         engine = self.engine()
         if self.two_dimensional:
+            from granular_fv.model.engine2d import Engine2D
+            from granular_fv.problems.model2d import EngineModel2D
+
             grid = self.case.grid
             return EngineModel2D(Engine2D(engine, grid.nx, grid.length),
                                  self.case.shear_rate())
@@ -105,6 +112,8 @@ class ShearCellProblem(Problem):
         column with the seeded perturbation of nu (flow.seed_amplitude)."""
         if not self.two_dimensional:
             return self.initial_profile(model.engine)
+        from granular_fv.problems.model2d import seeded_state
+
         flow = self.case.flow
         return seeded_state(model.engine, self.initial_profile(model.engine.column),
                             flow.seed_amplitude, flow.seed_modes, flow.seed, self.case.source)
@@ -191,6 +200,8 @@ class ShearCellProblem(Problem):
         """The steady solve's start: the homogeneous steady state of flow.nu at the nominal
         shear rate (linear v_x, uniform T and A), or the initial profile where there is
         none (e = 1)."""
+        from granular_fv.problems.homogeneous_shear import HomogeneousShear, SteadyStateError
+
         q = self.initial_profile(engine)
         c = self.case
         homogeneous = HomogeneousShear(c.material_model(), c.orientation_model(), c.flow.nu,
@@ -206,6 +217,8 @@ class ShearCellProblem(Problem):
 
     def steady_settings(self, scales: np.ndarray) -> SteadySettings:
         """The steady solve's tolerance and continuation limits from the case's [run]."""
+        from granular_fv.model.steady import SteadySettings
+
         run = self.case.run
         return SteadySettings(run.steady_tol, scales, 1.0 / self.case.shear_rate(), run.dt,
                               run.dt_max, run.t_end, run.max_steps)
@@ -217,6 +230,8 @@ class ShearCellProblem(Problem):
         invariants raises DivergenceError (:meth:`EngineModel.check`)."""
         if self.case.run.method != "steady":
             return None
+        from granular_fv.model.steady import solve
+
         solution = solve(sim.engine, self.steady_start(sim.engine),
                          self.steady_settings(sim.scales))
         sim.time, sim.step = solution.time, solution.steps
