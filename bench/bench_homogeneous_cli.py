@@ -8,7 +8,11 @@ worktree (``--baseline DIR``, default /tmp/base20, e.g. ``git worktree add /tmp/
 time (user + system); the machine is shared, so the CPU time is the steadier figure.
 Target: a median of at most 0.5 s.  Writes bench/results/homogeneous_cli.json.
 
-    python bench/bench_homogeneous_cli.py [--baseline DIR] [--repeat N]
+Both trees' packages are first compiled to bytecode, as README's installation does
+(``python -m compileall -q granular_fv``); ``--source-only`` leaves them as source, so
+that with PYTHONDONTWRITEBYTECODE set (as on this machine) every process compiles them.
+
+    python bench/bench_homogeneous_cli.py [--baseline DIR] [--repeat N] [--source-only]
 """
 
 from __future__ import annotations

@@ -6,7 +6,11 @@ interpreter (``python -c pass``) for scale.  Reports the median and minimum wall
 (user + system) times.  Targets: medians of at most 0.3 s and 0.5 s.  Writes
 bench/results/imports.json.
 
-    python bench/bench_imports.py [--baseline DIR] [--repeat N]
+Both trees' packages are first compiled to bytecode, as README's installation does
+(``python -m compileall -q granular_fv``); ``--source-only`` leaves them as source, so
+that with PYTHONDONTWRITEBYTECODE set (as on this machine) every process compiles them.
+
+    python bench/bench_imports.py [--baseline DIR] [--repeat N] [--source-only]
 """
 
 from __future__ import annotations

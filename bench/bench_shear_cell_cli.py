@@ -6,7 +6,11 @@ by run with a baseline worktree (``--baseline DIR``, default /tmp/base20).  Repo
 median and minimum wall and CPU (user + system) times.  Target: a median of at most 1.0 s.
 Writes bench/results/shear_cell_cli.json.
 
-    python bench/bench_shear_cell_cli.py [--baseline DIR] [--repeat N]
+Both trees' packages are first compiled to bytecode, as README's installation does
+(``python -m compileall -q granular_fv``); ``--source-only`` leaves them as source, so
+that with PYTHONDONTWRITEBYTECODE set (as on this machine) every process compiles them.
+
+    python bench/bench_shear_cell_cli.py [--baseline DIR] [--repeat N] [--source-only]
 """
 
 from __future__ import annotations

@@ -97,6 +97,14 @@ def compile_tree(root: Path) -> None:
                    check=True, stdout=subprocess.DEVNULL)
 
 
+def remove_bytecode(root: Path) -> None:
+    """Remove the compiled bytecode of the tree's package (``--source-only``)."""
+    import shutil
+
+    for cache in (root / "granular_fv").rglob("__pycache__"):
+        shutil.rmtree(cache)
+
+
 def compare_processes(commands: dict, trees: dict, repeat: int, cwd: Path) -> dict:
     """Whole-process times of each command (name -> argv, ``{tree}`` replaced by the tree's
     root) in each tree (label -> root), alternating the trees run by run; the median and
@@ -146,9 +154,11 @@ def process_benchmark(script: str, commands: dict, out: Path, repeat: int, **rec
 
     trees = trees_from_argv()
     compiled = "--source-only" not in sys.argv
-    if compiled:
-        for root in trees.values():
+    for root in trees.values():
+        if compiled:
             compile_tree(root)
+        else:
+            remove_bytecode(root)
     start = machine()
     with tempfile.TemporaryDirectory() as tmp:
         result = compare_processes(commands, trees, repeat, Path(tmp))

@@ -1,6 +1,6 @@
 """Each command imports only what it needs, checked in a fresh interpreter.
 
-FiPy (with SciPy and matplotlib, which it imports) is for finite-volume runs only; h5py for
+FiPy (with SciPy, which it imports) is for finite-volume runs only; h5py for
 commands that read or write snapshot files; xarray for those that load them; matplotlib for
 plots; none imports the verification package.  The list of modules is what the interpreter
 holds after the command (a module imported at any depth counts).
@@ -65,3 +65,26 @@ def test_fit_imports_no_fipy(tmp_path):
     data = ROOT / "tests" / "data" / "dem_rods_shear.csv"
     got = imported("fit", data, "-o", tmp_path / "fit", "--no-plots", "--no-loo", cwd=tmp_path)
     assert not {"fipy", "h5py", "xarray", "matplotlib"} & got
+
+
+def test_engine_run_imports_fipy_with_the_scipy_suite_and_no_matplotlib(tmp_path):
+    """A 1D run imports FiPy (with the SciPy solvers the engine's terms need) but neither
+    matplotlib, which FiPy's import would load only to log its version, nor the 2D
+    engine or the direct steady solve."""
+    program = ("import sys\n"
+               "from granular_fv.workflows.cli import main\n"
+               f"code = main(['run', {str(ROOT / 'cases' / 'shear_cell.toml')!r}, '-o', "
+               f"{str(tmp_path / 'out.h5')!r}, '-q', '--set', 'grid.ny=20', '--set', "
+               "'run.max_steps=2'])\n"
+               "import fipy\n"
+               "assert fipy.solvers.solver_suite == 'scipy', fipy.solvers.solver_suite\n"
+               "assert 'matplotlib' not in sys.modules\n"
+               "for name in ('granular_fv.model.engine2d', 'granular_fv.model.steady'):\n"
+               "    assert name not in sys.modules, name\n"
+               "import matplotlib\n"
+               "print('MATPLOTLIB', matplotlib.__version__)\n"
+               "sys.exit(code)\n")
+    proc = subprocess.run([sys.executable, "-c", program], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "MATPLOTLIB " in proc.stdout  # still importable after FiPy's import

@@ -35,7 +35,6 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import fipy
 import numpy as np
 
 from granular_fv.model import (
@@ -58,6 +57,7 @@ from granular_fv.model.iterate import Iterate
 from granular_fv.model.reconstruction import Reconstruction
 from granular_fv.model.viscous import ViscousFlux
 from granular_fv.numerics.fields import A_ROWS, NF, NU, TEMP, VX, VY
+from granular_fv.numerics.fipy_setup import fipy
 from granular_fv.numerics.fipy_terms import (
     BlockFiniteVolumeTerm,
     CoupledCentralConvectionTerm,
@@ -218,7 +218,11 @@ class Engine:
         return np.array(self.q.value, dtype=float)
 
     def set_state(self, q: np.ndarray) -> None:
-        self.q.setValue(np.asarray(q, dtype=float))
+        q = np.asarray(q, dtype=float)
+        # FiPy's setValue maps the values through the mesh's global cell ids (a third of
+        # a millisecond); a sweep sets back the state its linear solve has just written
+        if not np.array_equal(q, self.q.value):
+            self.q.setValue(q)
 
     # -- the discrete operator ----------------------------------------------
 

@@ -19,13 +19,10 @@ go to SuperLU unchanged.
 
 from __future__ import annotations
 
-import os
+import numpy as np
+from scipy.linalg import lapack
 
-os.environ.setdefault("FIPY_SOLVERS", "scipy")
-
-import fipy  # noqa: E402
-import numpy as np  # noqa: E402
-from scipy.linalg import lapack  # noqa: E402
+from granular_fv.numerics.fipy_setup import fipy
 
 #: Largest (kl + ku) / size for which the banded factorisation is used: beyond it the
 #: band holds most of the matrix (a periodic coupling joins the first and last cells)

@@ -18,17 +18,16 @@ behaviours are corrected in them (see docs/numerics.md):
 
 from __future__ import annotations
 
-import os
+import numpy as np
+import scipy.sparse
 
-os.environ.setdefault("FIPY_SOLVERS", "scipy")
+from granular_fv.numerics.fipy_setup import fipy  # before FiPy's own modules
 
-import fipy  # noqa: E402
-import numpy as np  # noqa: E402
-import scipy.sparse  # noqa: E402
-from fipy.matrices.scipyMatrix import _ScipyMeshMatrix  # noqa: E402
-from fipy.terms.nonDiffusionTerm import _NonDiffusionTerm  # noqa: E402
+# isort: split
+from fipy.matrices.scipyMatrix import _ScipyMeshMatrix
+from fipy.terms.nonDiffusionTerm import _NonDiffusionTerm
 
-from granular_fv.numerics.banded_solver import BandedLUSolver  # noqa: E402
+from granular_fv.numerics.banded_solver import BandedLUSolver
 
 
 class FullyImplicitSourceTerm(fipy.ImplicitSourceTerm):
