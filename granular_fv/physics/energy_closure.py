@@ -5,35 +5,46 @@ The collisional dissipation of the sphere closure (:func:`granular_fv.physics.cl
 collisional_dissipation`, Gamma_s = 12 (1 - e^2) nu G rho_p T^(3/2) / (sqrt(pi) d)) is
 multiplied by
 
-    F = 1 + c |r_g|^k (1 - b_S S) / (1 + b_G G + (b_C |r_g| G)^4) + c_R |r_g|^k_R (1 + e) / (1 - e),
-    G = nu g0(nu),
+    F = 1 + c |r_g|^k (1 - b_S S) / (1 + b_G G + (b_C |r_g| G)^4)
+          + c_R |r_g|^k_R (1 + e)^2 s^p_R / (1 - e^2 + a_R (1 + e)^2 s),
+    s = 1 / (1 + (b_C |r_g| G)^4),      G = nu g0(nu),
 
 with S the alignment of A (:func:`granular_fv.physics.orientation.alignment`).  The first
 excess scales with the sphere dissipation (1 - e^2): the stronger normal dissipation of the
 rods' multi-contact collisions.  c >= 0 (``excess``) is its size in dilute flow, k > 0
 (``shape_exponent``) how it grows with |r_g|, b_G >= 0 (``density_damping``) how it fades
 with the contact density G, b_C >= 0 (``cage_damping``) where it is switched off in dense
-flow and b_S in [0, 1] (``alignment_damping``) how it fades with alignment.  The switch is
+flow and b_S in [0, 1] (``alignment_damping``) how it fades with alignment.  The switch s is
 a dense-limit saturation: the extra loss needs a rod to turn between collisions, which it
 can while the free path d / (6 sqrt(2) G) is long against the length |r_g| d by which its
 ends reach past the volume-equivalent sphere; (b_C |r_g| G)^4 turns the excess off where
 that ratio falls below about 1/b_C (the power 4 makes it a switch; the data cannot tell
-4 from 3 or 6).  The second excess is the translational energy that eccentric collisions hand
-to the rotations: a normal impulse P = (1 + e) m_eff g_n at a lever arm ~ r_g d gives the
-rotation P^2 kappa / (2 m) per collision, so that term scales with (1 + e)^2, not with
-(1 - e^2); Gamma_s (1 + e)/(1 - e) = 12 (1 + e)^2 nu G rho_p T^(3/2) / (sqrt(pi) d).
-c_R |r_g|^k_R >= 0 (``exchange`` c_R, ``exchange_exponent`` k_R > 0, default 2) is
-2 kappa/(2 + kappa)^2 times the share of it that the rotations do not give back (exact for
-rotations without fluctuation energy of their own; kappa ~ r_g^2 near spheres gives
-k_R = 2; the derivation and the limits are in docs/physics.md section 4).  The exchange term
-needs the grains' restitution e < 1 (``restitution``, the material's e_n; undefined at e = 1, where
-rotation and translation equilibrate).  F >= 1 for every state.  Equivalently the
-dissipation uses an effective restitution e_eff with 1 - e_eff^2 = F (1 - e^2)
-(:func:`effective_restitution`).
+4 from 3 or 6).
+
+The second excess is the translational energy that eccentric collisions hand to the
+rotations, reduced from a two-temperature balance (translational T, rotational T_r; rough
+spheres: Lun 1991, Huthmann & Zippelius 1997, Luding et al. 1998): per collision the
+translation loses X (T - T_r) to the rotations, X ~ (1 + e)^2 (a normal impulse
+P = (1 + e) m_eff g_n at a lever arm ~ r_g d), and the rotations lose D_r T_r of their own,
+D_r ~ (1 - e^2) when the restitution dissipates them.  The steady rotational balance
+X (T - T_r) = D_r T_r gives T_r/T = X/(X + D_r) and the translational excess
+X D_r/(X + D_r), i.e. the term above with a_R (1 + e)^2 = (1 - e^2) X/D_r: a_R >= 0
+(``rotation_heating``) is the ratio of the exchange to the rotations' own loss, a_R = 0 the
+cold-rotation limit c_R |r_g|^k_R (1 + e)/(1 - e) (nothing given back).  The dense switch s
+either hinders the exchange itself (X ~ s) or damps the rotations (D_r ~ 1/s, by enduring
+and multiple contacts); p_R in [0, 1] (``exchange_switch``) is the share of the first.
+c_R |r_g|^k_R >= 0 (``exchange`` c_R, ``exchange_exponent`` k_R > 0, default 2; kappa ~ r_g^2
+near spheres gives k_R = 2) is the exchange per collision.  As e -> 1 with a_R > 0 the term
+tends to c_R |r_g|^k_R s^(p_R - 1)/a_R (equipartition, T_r -> T); the closure still needs
+the grains' restitution e < 1 (``restitution``, the material's e_n) for c_R > 0.  The
+derivation and the limits are in docs/physics.md section 4.  F >= 1 for every state.
+Equivalently the dissipation uses an effective restitution e_eff with
+1 - e_eff^2 = F (1 - e^2) (:func:`effective_restitution`).
 
 F = 1 exactly for ``model = "sphere"`` (the default), for c = c_R = 0 and for r_g = 0: the
 sphere closure is then used unchanged (:meth:`EnergyClosure.is_sphere`; no arithmetic is
-done).
+done).  With a_R = p_R = 0 (their defaults) the exchange is evaluated as
+c_R |r_g|^k_R (1 + e)/(1 - e).
 F does not depend on T, so Gamma keeps its T^(3/2) scaling; its nu- and A-derivatives
 (:meth:`EnergyClosure.dissipation`) are analytic, dS/dA from the eigenvector of A'
 (:func:`alignment_gradient`).
@@ -52,15 +63,16 @@ from granular_fv.physics.tensors import unpack_orientation
 #: The closure's names in case files (``temperature.dissipation``).
 MODELS = ("sphere", "shape")
 #: The parameters in the order of the case key
-#: ``temperature.dissipation = [c, k, b_G, b_S, c_R, b_C]`` (their names in ``granular-fv
-#: fit``), with their defaults and ranges.
+#: ``temperature.dissipation = [c, k, b_G, b_S, c_R, b_C, k_R, a_R, p_R]`` (their names in
+#: ``granular-fv fit``), with their defaults and ranges.
 PARAMETERS = {"c": (None, 0.0, None), "k": (2.0, 0.0, None), "b_G": (0.0, 0.0, None),
               "b_S": (0.0, 0.0, 1.0), "c_R": (0.0, 0.0, None), "b_C": (0.0, 0.0, None),
-              "k_R": (2.0, 0.0, None)}
+              "k_R": (2.0, 0.0, None), "a_R": (0.0, 0.0, None), "p_R": (0.0, 0.0, 1.0)}
 #: The range that ``granular-fv fit`` explores for each parameter, and the largest values
 #: a case accepts (a larger c overflows the factor long before a run could use it).
 PARAMETER_BOUNDS = {"c": (0.0, 200.0), "k": (0.2, 8.0), "b_G": (0.0, 20.0), "b_S": (0.0, 1.0),
-                    "c_R": (0.0, 10.0), "b_C": (0.0, 20.0), "k_R": (0.2, 8.0)}
+                    "c_R": (0.0, 10.0), "b_C": (0.0, 20.0), "k_R": (0.2, 8.0),
+                    "a_R": (0.0, 10.0), "p_R": (0.0, 1.0)}
 #: The power of the dense-limit switch (b_C |r_g| G)^CAGE_POWER.
 CAGE_POWER = 4.0
 #: Change of the full A per unit change of each of its five stored components.
@@ -79,6 +91,8 @@ class EnergyClosure:
     exchange: float = 0.0  # c_R >= 0, rotational exchange
     cage_damping: float = 0.0  # b_C >= 0, dense-limit switch
     exchange_exponent: float = 2.0  # k_R > 0, growth of the exchange with |r_g|
+    rotation_heating: float = 0.0  # a_R >= 0, exchange over the rotations' own loss
+    exchange_switch: float = 0.0  # p_R in [0, 1], share of the dense switch hindering exchange
     restitution: float | None = None  # e_n of the grains, < 1 (needed when c_R > 0)
 
     def __post_init__(self):
@@ -96,15 +110,37 @@ class EnergyClosure:
         return (self.model == "sphere" or (self.excess == 0.0 and self.exchange == 0.0)
                 or aspect_ratio == 0.0)
 
-    def exchange_excess(self, aspect_ratio: float) -> float:
-        """c_R |r_g|^k_R (1 + e)/(1 - e): the rotational-exchange part of F - 1."""
-        if self.exchange == 0.0:
-            return 0.0
+    def _exchange_restitution(self) -> float:
         e = self.restitution
         if e is None or not 0.0 <= e < 1.0:
             raise ValueError(f"the rotational exchange c_R = {self.exchange!r} needs the "
                              f"grains' restitution e in [0, 1), not {e!r}")
-        return self.exchange * abs(aspect_ratio) ** self.exchange_exponent * (1.0 + e) / (1.0 - e)
+        return e
+
+    def exchange_excess(self, aspect_ratio: float, g=None):
+        """The rotational-exchange part of F - 1 at contact density(ies) G = nu g0 ``g``
+        (needed only when a_R > 0 or p_R > 0 with b_C > 0):
+        c_R |r_g|^k_R (1 + e)^2 s^p_R / (1 - e^2 + a_R (1 + e)^2 s)."""
+        return self._exchange_slope(aspect_ratio, g)[0]
+
+    def _exchange_slope(self, aspect_ratio: float, g):
+        """(the exchange part of F - 1, its derivative in G)."""
+        if self.exchange == 0.0:
+            return 0.0, 0.0
+        e = self._exchange_restitution()
+        size = self.exchange * abs(aspect_ratio) ** self.exchange_exponent
+        if self.rotation_heating == 0.0 and self.exchange_switch == 0.0:  # cold rotations
+            return size * (1.0 + e) / (1.0 - e), 0.0
+        cage = self.cage_damping * abs(aspect_ratio)
+        if cage == 0.0:  # s = 1
+            s, d_log_s = 1.0, 0.0
+        else:
+            s = 1.0 / (1.0 + (cage * g) ** CAGE_POWER)
+            d_log_s = -CAGE_POWER * cage * (cage * g) ** (CAGE_POWER - 1.0) * s
+        heated = self.rotation_heating * (1.0 + e) ** 2
+        denominator = 1.0 - e * e + heated * s
+        value = size * (1.0 + e) ** 2 * s ** self.exchange_switch / denominator
+        return value, value * (self.exchange_switch - heated * s / denominator) * d_log_s
 
     def uses_alignment(self, aspect_ratio: float) -> bool:
         """True when F depends on the orientation tensor (through S)."""
@@ -130,8 +166,11 @@ class EnergyClosure:
         excess = shape * orient * damping
         d_denominator = (self.density_damping + CAGE_POWER * cage * (cage * g) ** (
             CAGE_POWER - 1.0)) * dg
-        return (1.0 + excess + self.exchange_excess(aspect_ratio),
-                -excess * d_denominator * damping,
+        exchange, d_exchange = self._exchange_slope(aspect_ratio, g)
+        d_factor = -excess * d_denominator * damping
+        if self.rotation_heating != 0.0 or self.exchange_switch != 0.0:
+            d_factor = d_factor + d_exchange * dg
+        return (1.0 + excess + exchange, d_factor,
                 -shape * self.alignment_damping * damping + 0.0 * nu)
 
     def dissipation(self, coefficients: dict, nu, a_components, aspect_ratio: float,
@@ -166,8 +205,8 @@ class EnergyClosure:
         return (f"EnergyClosure(shape: c={self.excess:g}, k={self.shape_exponent:g}, "
                 f"b_G={self.density_damping:g}, b_S={self.alignment_damping:g}, "
                 f"c_R={self.exchange:g}, b_C={self.cage_damping:g}, "
-                f"k_R={self.exchange_exponent:g}, "
-                f"e={self.restitution})")
+                f"k_R={self.exchange_exponent:g}, a_R={self.rotation_heating:g}, "
+                f"p_R={self.exchange_switch:g}, e={self.restitution})")
 
 
 SPHERE = EnergyClosure()
@@ -175,20 +214,21 @@ SPHERE = EnergyClosure()
 
 def closure_problem(value) -> str | None:
     """Why a value of the case key ``temperature.dissipation`` ("sphere" or
-    [c, k, b_G, b_S, c_R, b_C, k_R], trailing ones optional) is invalid, or None."""
-    if not isinstance(value, list):
-        return None if value == "sphere" else ('must be "sphere" or '
-                                               '[c, k, b_G, b_S, c_R, b_C, k_R]')
+    [c, k, b_G, b_S, c_R, b_C, k_R, a_R, p_R], trailing ones optional) is invalid, or None."""
     names = list(PARAMETERS)
+    listed = "[" + ", ".join(names) + "]"
+    if not isinstance(value, list):
+        return None if value == "sphere" else f'must be "sphere" or {listed}'
     if not 1 <= len(value) <= len(names) or not all(
             type(v) in (int, float) and np.isfinite(v) for v in value):
-        return "must be a list of 1 to 7 numbers [c, k, b_G, b_S, c_R, b_C, k_R]"
-    spans = {"c": "[0, inf)", "k": "(0, inf)", "b_G": "[0, inf)", "b_S": "[0, 1]",
-             "c_R": "[0, inf)", "b_C": "[0, inf)", "k_R": "(0, inf)"}
+        return f"must be a list of 1 to {len(names)} numbers {listed}"
     for name, v in zip(names, value, strict=False):
         _, low, high = PARAMETERS[name]
-        if v < low or (name in ("k", "k_R") and v == 0.0) or (high is not None and v > high):
-            return f"{name} = {v!r} must be in {spans[name]}"
+        positive = name in ("k", "k_R")
+        if v < low or (positive and v == 0.0) or (high is not None and v > high):
+            span = (f"[{low:g}, {high:g}]" if high is not None else
+                    "(0, inf)" if positive else f"[{low:g}, inf)")
+            return f"{name} = {v!r} must be in {span}"
     return None
 
 

@@ -121,10 +121,12 @@ def parameters_toml(result: FitResult, source: str = "") -> str:
         values = [result[k].value for k in ENERGY_NAMES]
         unknown = [k for k in ENERGY_NAMES if not result[k].determined]
         lines += ["", "[temperature]", "# Gamma times F = 1 + c |r_g|^k (1 - b_S S)/(1 + b_G "
-                  "nu g0 + (b_C |r_g| nu g0)^4) + c_R |r_g|^k_R (1 + e)/(1 - e)",
+                  "G + (b_C |r_g| G)^4)",
+                  "#   + c_R |r_g|^k_R (1 + e)^2 s^p_R/(1 - e^2 + a_R (1 + e)^2 s), "
+                  "s = 1/(1 + (b_C |r_g| G)^4), G = nu g0",
                   "# (docs/physics.md section 4)",
                   "# " + ", ".join(repr(result[k]) for k in ENERGY_NAMES)]
-        line = f"dissipation = {_toml_value(values)}  # [c, k, b_G, b_S, c_R, b_C, k_R]"
+        line = f"dissipation = {_toml_value(values)}  # [{', '.join(ENERGY_NAMES)}]"
         if unknown:  # never written as calibrated
             lines += [f"# not calibrated: the data do not determine {', '.join(unknown)} "
                       f"(see the report's warnings); hold them with --fix and refit", "# " + line]
