@@ -235,10 +235,12 @@ def test_case_keys_of_the_closure():
     case = load_case(base, {"temperature.dissipation": [9.0, 2.0, 0.0, 0.0, 0.1, 0.7]})
     assert case.energy_closure_model() == EnergyClosure("shape", 9.0, 2.0, 0.0, 0.0, 0.1, 0.7,
                                                         restitution=e)
-    for bad, why in (("shere", 'must be "sphere" or [c, k, b_G, b_S, c_R, b_C, k_R]'),
+    for bad, why in (("shere", 'must be "sphere" or [c, k, b_G, b_S, c_R, b_C, k_R, a_R, '
+                               'p_R]'),
                      ([1.0, 0.0], "k = 0.0 must be in"),
                      ([1.0, 2.0, 0.1, 1.5], "b_S = 1.5 must be in [0, 1]"),
-                     ([1, 2, 3, 0, 0.1, 6, 7, 8], "1 to 7 numbers"), ([-1.0], "c = -1.0"),
+                     ([1, 2, 3, 0, 0.1, 6, 7, 8, 0, 1], "1 to 9 numbers"),
+                     ([-1.0], "c = -1.0"),
                      ([1.0, 2.0, 0.0, 0.0, 0.1, 0.0, 0.0], "k_R = 0.0 must be in (0, inf)"),
                      ([1.0, 2.0, 0.0, 0.0, -0.1], "c_R = -0.1"),
                      ([1.0, 2.0, 0.0, 0.0, 0.0, -1.0], "b_C = -1.0")):
