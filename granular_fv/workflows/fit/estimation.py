@@ -197,6 +197,8 @@ def _letter_shape_warnings(data, free) -> list[str]:
 
 def _fit_letter(data, fixed, sigma, absolute_sigma, restitution):
     names = _letter_parameters(data)
+    if "b4" not in names and fixed.get("b4", 0.0) != 0.0:  # held on rows of one restitution
+        names.append("b4")
     free = [k for k in names if k not in fixed]
     if not free:
         raise InputError("--fix holds every parameter; nothing to fit")
@@ -260,7 +262,7 @@ def _fit_letter(data, fixed, sigma, absolute_sigma, restitution):
 def _check_fixed(fixed, form, data, dissipation, free):
     energy = list(ENERGY_NAMES) if dissipation == "shape" else []
     # b4 may be held on rows of one restitution too (where it is not fitted): the same
-    # options then serve the fits of leave-one-restitution-out
+    # options then serve the fits of leave-one-restitution-out, whose psi carries it
     letter = [*dict.fromkeys(_letter_parameters(data) + ["b4"])] if form == "letter" else []
     known = letter + ["alpha", *energy]
     unknown = [k for k in fixed if k not in known]
