@@ -25,8 +25,10 @@ Across restitution (docs/figures/energy_closure_restitution.png): T*, S and thet
 for the rods of both shared data files (e_n = 0.95 and 0.6), the measurements, the product
 calibrated on all ten rows in one command (``granular-fv fit tests/data/dem_rods_shear.csv
 tests/data/dem_rods_shear_e06.csv --form letter --dissipation shape --fix
-a1_prolate=0.75,a4_prolate=0.05,b_G=0,k_R=4 --free b_C``) in balance mode (solid), and the same phi,
-psi, alpha with the sphere closure in balance mode (dotted).  Runs in about 30 s.
+a1_prolate=0.75,a4_prolate=0.05,b_G=0,k_R=4 --free b_C,a_R``) in balance mode (solid), the same
+phi, psi, alpha with the sphere closure in balance mode (dotted), and at e_n = 0.6 the
+prediction of the two-temperature closure with a_R = 1, p_R = 1 calibrated on the e_n = 0.95
+rows alone (dashed; its psi has no restitution factor).  Runs in about 30 s.
 """
 
 from __future__ import annotations
@@ -58,6 +60,11 @@ OUT_RESTITUTION = ROOT / "docs" / "figures" / "energy_closure_restitution.png"
 #: held at the caption's values (two shapes fix two a's), the gradual density fading of the
 #: closure off (b_G = 0: the dense-limit switch b_C carries it), the exchange as |r_g|^4.
 LETTER_FIXED = {"a1_prolate": 0.75, "a4_prolate": 0.05, "b_G": 0.0, "k_R": 4.0}
+#: The two-temperature closure whose e-dependence is fixed before any fit (a_R = 1, the
+#: frictionless rods' ratio of exchange to rotational loss for small lever arms; p_R = 1, the
+#: dense switch hinders the exchange): calibrated on one restitution, it predicts the other.
+TRANSFER_FIXED = {"a1_prolate": 0.75, "a4_prolate": 0.05, "b_G": 0.0, "c": 0.0, "k": 2.0,
+                  "a_R": 1.0, "p_R": 1.0}
 NU_C = 0.67
 COLOURS = {1 / 3: "tab:blue", 0.5: "tab:red"}
 PANELS = (("Tstar", "T* = T/(d gamma_dot)^2"), ("S", "S"), ("theta", "theta [deg]"),
@@ -132,9 +139,11 @@ def restitution_figure() -> None:
     """T*, S, theta against nu at both restitutions: data, calibrated product, sphere."""
     data = read_tables([DATA, DATA_E06], NU_C)
     result = fit_measurements(data, form="letter", fixed=LETTER_FIXED, dissipation="shape",
-                              free=("b_C",),
-                              quiet=True)
+                              free=("b_C", "a_R"), quiet=True)
     alpha, orientation, closure = result.alpha, result.orientation, result.closure
+    transfer = fit_measurements(data[data["e_n"] == 0.95], form="letter",
+                                fixed=TRANSFER_FIXED, dissipation="shape",
+                                free=("b_C", "c_R", "k_R"), quiet=True)
     nus = np.linspace(0.28, 0.52, 13)
     fig, axes = plt.subplots(1, 3, figsize=(13.0, 4.2), constrained_layout=True)
     markers = {0.95: "s", 0.6: "^"}
@@ -145,7 +154,13 @@ def restitution_figure() -> None:
         fitted = [homogeneous(nu, r, e, alpha, psi_e, closure.for_restitution(e))
                   for nu in nus]
         sphere = [homogeneous(nu, r, e, alpha, psi_e, SPHERE) for nu in nus]
+        predicted = [homogeneous(nu, r, e, transfer.alpha,
+                                 transfer.orientation.for_restitution(e),
+                                 transfer.closure.for_restitution(e))
+                     for nu in nus] if e < 0.9 else []
         for ax, (name, label) in zip(axes, PANELS[:3], strict=True):
+            if predicted:
+                ax.plot(nus, [v[name] for v in predicted], "--", color=colour, lw=1.2)
             ax.plot(nus, [v[name] for v in fitted], "-", color=colour, lw=1.4,
                     alpha=1.0 if e > 0.9 else 0.6)
             ax.plot(nus, [v[name] for v in sphere], ":", color=colour, lw=1.2,
@@ -156,9 +171,10 @@ def restitution_figure() -> None:
             ax.set_xlabel("nu")
             ax.set_ylabel(label)
     axes[0].set_yscale("log")
-    handles = [plt.Line2D([], [], ls=s, color="k") for s in ("-", ":")]
+    handles = [plt.Line2D([], [], ls=s, color="k") for s in ("-", ":", "--")]
     axes[0].legend(handles, ["calibrated product (balance mode)",
-                             "calibrated phi, psi, alpha; sphere closure (balance)"],
+                             "calibrated phi, psi, alpha; sphere closure (balance)",
+                             "e_n = 0.6 predicted from the e_n = 0.95 rows (a_R = 1)"],
                    fontsize=7, loc="lower left")
     axes[1].legend(fontsize=7, loc="upper left")
     fig.suptitle("Rods in homogeneous shear at e_n = 0.95 and 0.6: one calibration on all "
