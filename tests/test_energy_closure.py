@@ -363,9 +363,10 @@ def test_calibration_outputs_and_leave_one_out(calibration):
     assert set(fragment) == {"material.alpha", "material.nu_c", "orientation.phi",
                              "orientation.psi", "temperature.dissipation"}
     assert fragment["material.alpha"] <= 1.0 and len(fragment["orientation.psi"]) == 6
-    c, k, b_g, b_s, c_r, b_c, k_r = fragment["temperature.dissipation"]
+    c, k, b_g, b_s, c_r, b_c, k_r, a_r, p_r = fragment["temperature.dissipation"]
     assert c > 0 and k > 0 and b_g > 0 and b_s == 0.0
     assert b_c == 0.0 and k_r == 2.0  # held unless freed: the closure's defaults
+    assert a_r == 0.0 and p_r == 0.0
     assert "--set-file" in text
     fitted = json.loads((calibration / "parameters.json").read_text())
     # one restitution: the rotational exchange cannot be told from the (1 - e^2) excess
