@@ -122,6 +122,23 @@ def test_letter_form_fits_b4_only_across_restitutions():
                                                      quiet=True).estimates]
 
 
+def test_b4_held_on_one_restitution_enters_psi():
+    """On rows of one restitution a held b4 != 0 is not fitted but multiplies psi by
+    1 + b4 (1 - e^2) (the factor the fits of leave-one-restitution-out then carry)."""
+    one = read_measurements(DATA[0])
+    fixed = {"a1_prolate": 0.75, "a4_prolate": 0.05, "b4": 2.0}
+    held = fit_measurements(one, form="letter", fixed=fixed, quiet=True)
+    b = held.orientation.psi_coefficients
+    assert len(b) == 4 and b[3] == 2.0 and held["b4"].fixed
+    e = one["e_n"].to_numpy()
+    by_hand = b[0] * one["nu"] ** b[1] * (1 - np.abs(one["r_g"])) ** b[2] * (1 + 2.0 * (1 - e**2))
+    assert np.allclose(held.rows["psi"], by_hand, rtol=1e-13, atol=0.0)
+    at_06 = held.orientation.for_restitution(0.6).relaxation(0.4, 0.5)
+    at_095 = held.orientation.for_restitution(0.95).relaxation(0.4, 0.5)
+    assert at_06 / at_095 == pytest.approx((1 + 2.0 * 0.64) / (1 + 2.0 * (1 - 0.95**2)),
+                                           rel=1e-13)
+
+
 def test_exchange_needs_a_restitution_below_one():
     closure = EnergyClosure("shape", 1.0, 2.0, 0.0, 0.0, 0.1)
     for e in (None, 1.0):
