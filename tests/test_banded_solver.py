@@ -10,6 +10,7 @@ import fipy
 import numpy as np
 import pytest
 import scipy.sparse
+import scipy.sparse.linalg
 
 from granular_fv import load_case
 from granular_fv.numerics.banded_solver import BandedLU, BandedLUSolver, cell_major_order
@@ -66,10 +67,13 @@ def test_a_wide_band_is_left_to_superlu():
     assert BandedLU.of(scipy.sparse.csr_matrix(dense), cell_major_order(2, 30)) is None
 
 
-def test_singular_matrix_is_an_error():
+def test_singular_matrix_is_the_error_superlu_raises():
+    """A RuntimeError, as SuperLU's: the sweeps then cut the step (model/sweeps.py)."""
     dense = block_tridiagonal(2, 40, np.random.default_rng(4))
     dense[:, 5] = 0.0
-    with pytest.raises(np.linalg.LinAlgError):
+    with pytest.raises(RuntimeError, match="exactly singular"):
+        scipy.sparse.linalg.splu(scipy.sparse.csc_matrix(dense))
+    with pytest.raises(RuntimeError, match="exactly singular"):
         BandedLU.of(scipy.sparse.csr_matrix(dense), cell_major_order(2, 40))
 
 

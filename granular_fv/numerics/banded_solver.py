@@ -65,8 +65,9 @@ class BandedLU:
             band.fill(0.0)
         band[kl + ku + offset, cols] = coo.data
         factors, pivots, info = lapack.dgbtrf(band, kl, ku, overwrite_ab=True)
-        if info != 0:  # an exactly zero pivot: singular
-            raise np.linalg.LinAlgError(f"banded LU: zero pivot at position {info - 1}")
+        if info != 0:  # an exactly zero pivot; SuperLU's error for it, which the sweeps catch
+            raise RuntimeError(f"Factor is exactly singular (banded LU: zero pivot at band "
+                               f"position {info - 1})")
         return cls(factors, pivots, kl, ku, order, position)
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
