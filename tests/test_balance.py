@@ -11,11 +11,13 @@ active: the manufactured state is non-trivial in all nine fields, alpha != 0,
 the fits for phi and psi, gravity, e < 1.
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from granular_fv.model.engine import Engine
-from granular_fv.numerics.fields import DPDY, NF
+from granular_fv.numerics.fields import A_ROWS, DPDY, NF
 from granular_fv.physics import balance
 from granular_fv.physics.energy_closure import SPHERE
 from granular_fv.verification.manufactured import (
@@ -30,11 +32,12 @@ from granular_fv.verification.manufactured import (
 STATE = ManufacturedState()
 
 
-def residual_errors(n: int, energy_closure=SPHERE) -> tuple[np.ndarray, np.ndarray]:
+def residual_errors(n: int, energy_closure=SPHERE,
+                    orientation=VERIFICATION_ORIENTATION) -> tuple[np.ndarray, np.ndarray]:
     """|discrete steady residual + W rates| (9, n) per unit volume, and each row's scale,
     for the engine and the pointwise law with the same energy closure."""
     reference = verification_engine(n, STATE)  # walls carrying the exact wall data
-    engine = Engine(VERIFICATION_MATERIAL, VERIFICATION_ORIENTATION, n, STATE.height,
+    engine = Engine(VERIFICATION_MATERIAL, orientation, n, STATE.height,
                     tuple(b.condition for b in reference.boundaries), VERIFICATION_GRAVITY,
                     energy_closure=energy_closure)
     q = reference.state
@@ -48,7 +51,7 @@ def residual_errors(n: int, energy_closure=SPHERE) -> tuple[np.ndarray, np.ndarr
     source = ManufacturedSource(STATE, VERIFICATION_MATERIAL, VERIFICATION_ORIENTATION,
                                 VERIFICATION_GRAVITY)
     rates = balance.rates(exact_q, exact_dq, source.flux_divergence(y, 0.0),
-                          VERIFICATION_MATERIAL, VERIFICATION_ORIENTATION,
+                          VERIFICATION_MATERIAL, orientation,
                           VERIFICATION_GRAVITY, energy_closure=energy_closure)
     expected = -balance.conserved_weights(exact_q, VERIFICATION_MATERIAL) * rates
     error = np.abs(residual[:DPDY] - expected)
@@ -77,3 +80,15 @@ def test_wall_cells_are_consistent(errors):
     flux = {n: np.max(e[:, [0, -1]], axis=1) / (s * n) for n, (e, s) in errors.items()}
     order = np.log2(flux[80] / flux[160])
     assert np.all(order > 0.8), order
+
+
+def test_shear_kicks_in_the_residual_to_second_order_inside():
+    """With the mean shear's kicks in Eq. 10 (chi > 0, physics/shear_relaxation.py) the
+    A rows still follow the pointwise law to second order inside the domain."""
+    kicked = replace(VERIFICATION_ORIENTATION, shear_relaxation=0.5)
+    inner = {}
+    for n in (80, 160):
+        e, s = residual_errors(n, orientation=kicked)
+        inner[n] = np.max(e[A_ROWS, n // 10:-(n // 10)], axis=1) / s[A_ROWS]
+    order = np.log2(inner[80] / inner[160])
+    assert np.all(order > 1.9), order

@@ -11,6 +11,7 @@ T), and the exact couplings to round-off.
 """
 
 import numpy as np
+import pytest
 from helpers import CASES
 
 from granular_fv import load_case
@@ -25,10 +26,14 @@ def residual_and_matrix(engine, x, dt):
     return matrix @ x - rhs, matrix
 
 
-def test_matrix_is_the_jacobian_up_to_lagged_couplings():
+@pytest.mark.parametrize("kicks", [0.0, 0.5], ids=["letter", "shear_kicks"])
+def test_matrix_is_the_jacobian_up_to_lagged_couplings(kicks):
+    """``kicks``: chi of the relaxation of Eq. 10 (0: the letter's; 0.5: the mean shear's
+    kicks, whose L-, T- and nu-slopes the A rows then carry)."""
     n = 24
     case = load_case(CASES / "shear_cell.toml", {"grid.ny": n, "run.max_steps": 8,
-                                                 "output.progress": 0.0})
+                                                 "output.progress": 0.0,
+                                                 "orientation.shear_relaxation": kicks})
     sim = simulation_from_case(case, quiet=True)
     sim.run(write_initial=False)  # a state inside the transient: every coupling active
     engine, dt = sim.engine, sim.dt

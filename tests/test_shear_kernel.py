@@ -27,6 +27,10 @@ POINTS = [  # (r_g, nu, e, alpha, closure, orientation)
     (0.6, 0.5, 0.95, 1.0, SPHERE, OrientationParameters()),
     (-0.5, 0.3, 0.8, 0.5, SHAPE, OrientationParameters()),
     (0.3, 0.58, 0.9, 0.0, SHAPE, OrientationParameters(phi=0.4, psi=0.2)),
+    # the mean shear's kicks in the relaxation of Eq. 10, in both forms
+    (0.5, 0.4, 0.6, 1.0, SHAPE, OrientationParameters(shear_relaxation=0.7)),
+    (0.5, 0.45, 0.7, 0.8, SPHERE, OrientationParameters(shear_relaxation=0.4,
+                                                        shear_relaxation_form="additive")),
 ]
 STATES = [np.array([0.45, 0.25, 0.12, 0.05, -0.03]), np.array([0.7, 0.12, 0.1, 0.0, 0.0])]
 #: Points with the correlation length of extended kinetic theory: at T* = 0.6 its ratio x

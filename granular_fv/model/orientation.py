@@ -8,6 +8,7 @@ v_y dA/dy                       Convection (A_i, A_i) by v_y with its      A; v_
                                 divergence as a cell source
 R(A, L, T, nu) of Eq. 10        ImplicitSource 5x5 Jacobian + source,      A (exact: R is
                                 gradient couplings (A, v), (A, T/nu)       quadratic), v, T, nu
+                                (L-slopes exact with the shear kicks chi)
 optional d(D_A dA/dy)/dy        Diffusion (A_i, A_i)                       A
 ==============================  =========================================  =======================
 
@@ -22,26 +23,37 @@ import numpy as np
 from granular_fv.model.energy import A_DIRECTIONS
 from granular_fv.model.reconstruction import GRADIENT_AXIS
 from granular_fv.numerics.fields import A_ROWS, NU, TEMP, VELOCITY_AXIS, VELOCITY_ROWS, VY
-from granular_fv.physics.orientation import orientation_rate, orientation_rate_jacobian
+from granular_fv.physics.correlation_length import shear_rate_invariant
+from granular_fv.physics.orientation import (
+    orientation_rate,
+    orientation_rate_gradient_derivative,
+    orientation_rate_jacobian,
+)
+from granular_fv.physics.shear_relaxation import kick_velocity, kick_velocity_slopes
+from granular_fv.physics.tensors import kinematics
 from granular_fv.physics.tensors import ISOTROPIC, pack_orientation, unpack_orientation
 
 
 def orientation_linearisation(engine, a5, grad, temperature, psi):
     """Eq. 10 rate R (5, n), its Jacobian dR/da (5, 5, n) and dR/d(dv_k/dy) (2, 5, n).
 
-    The Jacobian is exact (:func:`orientation_rate_jacobian`); R is linear
-    in L, so dR/dL_k is the rate for a unit L_k without relaxation.
+    The Jacobian is exact (:func:`orientation_rate_jacobian`); dR/dL_k is the exact
+    L-derivative (:func:`orientation_rate_gradient_derivative`: the rate for a unit L_k
+    without relaxation, plus the slope of the shear kicks when chi > 0).
     """
-    d, phi = engine.material.diameter, engine.phi
+    d, phi, o = engine.material.diameter, engine.phi, engine.orientation
+    chi, form = o.shear_relaxation, o.shear_relaxation_form
     a = unpack_orientation(a5.T)
-    rate = orientation_rate(a, grad, temperature, d, phi, psi)
-    jac = orientation_rate_jacobian(a, grad, temperature, d, phi, psi, A_DIRECTIONS)
-    units = np.zeros((len(VELOCITY_ROWS), 1, 3, 3))
+    rate = orientation_rate(a, grad, temperature, d, phi, psi, chi, form)
+    jac = orientation_rate_jacobian(a, grad, temperature, d, phi, psi, A_DIRECTIONS, chi,
+                                    form)
+    units = np.zeros((len(VELOCITY_ROWS), 3, 3))
     for k, col in enumerate(VELOCITY_ROWS):
-        units[k, 0, VELOCITY_AXIS[col], GRADIENT_AXIS] = 1.0
-    slopes = orientation_rate(a, units, temperature, d, phi, 0.0)
+        units[k, VELOCITY_AXIS[col], GRADIENT_AXIS] = 1.0
+    slopes = orientation_rate_gradient_derivative(a, grad, temperature, d, phi, psi, units,
+                                                  chi, form)
     return (pack_orientation(rate).T, pack_orientation(jac).transpose(2, 1, 0),
-            np.swapaxes(pack_orientation(slopes), -1, -2))
+            pack_orientation(slopes).transpose(1, 2, 0))
 
 
 def add_orientation(engine, system, it) -> None:
@@ -57,11 +69,18 @@ def add_orientation(engine, system, it) -> None:
     system.source_matrix[a_idx, a_idx] += g.divergence(vy_f)
     system.source_matrix[A_ROWS, A_ROWS] += jac
     system.source[A_ROWS] += rate - np.einsum("ijn,jn->in", jac, a5)
-    # Newton in T (relaxation ~ T^(1/2)), nu (psi(nu)) and L (the rate is linear in L)
-    d_rate_d_temp = -0.5 * psi * np.sqrt(temp) / m.diameter / temp * (
-        a5 - ISOTROPIC[:, None])
-    d_rate_d_nu = -engine.orientation.relaxation_derivative(nu, m.aspect_ratio) * np.sqrt(
-        temp) / m.diameter * (a5 - ISOTROPIC[:, None])
+    # Newton in T (relaxation ~ T^(1/2)), nu (psi(nu)) and L
+    chi, form = engine.orientation.shear_relaxation, engine.orientation.shear_relaxation_form
+    if chi == 0.0:  # the letter's psi T^(1/2)/d
+        kick = np.sqrt(temp)
+        d_rate_d_temp = -0.5 * psi * kick / m.diameter / temp * (a5 - ISOTROPIC[:, None])
+    else:  # the kick velocity with the mean shear's part
+        speed = m.diameter * shear_rate_invariant(kinematics(it.grad)[0])
+        kick = kick_velocity(temp, speed, chi, form)
+        d_rate_d_temp = -psi * kick_velocity_slopes(temp, speed, chi, form)[0] / (
+            m.diameter) * (a5 - ISOTROPIC[:, None])
+    d_rate_d_nu = -engine.orientation.relaxation_derivative(nu, m.aspect_ratio) * kick / (
+        m.diameter) * (a5 - ISOTROPIC[:, None])
     system.local_coupling(A_ROWS, TEMP, d_rate_d_temp, q0)
     system.local_coupling(A_ROWS, NU, d_rate_d_nu, q0)
     for col, d_rate in zip(VELOCITY_ROWS, rate_slopes, strict=True):

@@ -117,7 +117,8 @@ def rates(q, dq, flux_divergence, m: Material, orientation: OrientationParameter
                                   + fluctuation_energy_source(q, grad, m, energy_closure,
                                                               correlation_length)) / (
         1.5 * rho * nu)
-    rate = orientation_rate(a, grad, temp, m.diameter, phi, psi)
+    rate = orientation_rate(a, grad, temp, m.diameter, phi, psi, orientation.shear_relaxation,
+                            orientation.shear_relaxation_form)
     out[A_ROWS] = (-vy * dq[A_ROWS] + np.moveaxis(pack_orientation(rate), -1, 0)
                    + dflux[FLUX_ORIENTATION])
     return out
@@ -183,7 +184,8 @@ def rates_2d(q, dqx, dqy, flux_divergence, m: Material, orientation: Orientation
                                     + fluctuation_energy_source(q, grad, m, energy_closure,
                                                                 correlation_length)) / (
         1.5 * rho * nu)
-    rate = orientation_rate(a, grad, temp, m.diameter, phi, psi)
+    rate = orientation_rate(a, grad, temp, m.diameter, phi, psi, orientation.shear_relaxation,
+                            orientation.shear_relaxation_form)
     out[A_ROWS] = (-advection[A_ROWS] + np.moveaxis(pack_orientation(rate), -1, 0)
                    + dflux[FLUX_ORIENTATION])
     return out

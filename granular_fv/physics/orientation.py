@@ -11,6 +11,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from granular_fv.physics.invariants import INVARIANT_TOLERANCE, orientation_problem
+from granular_fv.physics.shear_relaxation import relaxation_rate, relaxation_rate_gradient_slopes
 from granular_fv.physics.tensors import IDENTITY, double_dot, kinematics
 
 #: Fit of phi(r_g), Fig. 2 caption: {a1, a2, a3, a4} for prolate (r_g >= 0) grains.
@@ -239,6 +240,8 @@ class OrientationParameters:
     phi_oblate: tuple = PHI_FIT_OBLATE  # {a1..a4} for r_g < 0
     psi_coefficients: tuple = PSI_FIT  # {b1, b2, b3} or {b1, b2, b3, b4} of the psi form
     restitution: float | None = None  # e_n of the grains (needed when b4 != 0)
+    shear_relaxation: float = 0.0  # chi: the kicks of the mean shear (shear_relaxation.py)
+    shear_relaxation_form: str = "quadrature"  # how they add to T^(1/2): or "additive"
 
     def for_restitution(self, restitution: float) -> OrientationParameters:
         """These parameters for grains of restitution e (the psi form's e)."""
@@ -295,12 +298,15 @@ class OrientationParameters:
         return f"OrientationParameters(phi={f(self.phi)}, psi={f(self.psi)})"
 
 
-def orientation_rate(a, velocity_gradient, temperature, diameter, phi, psi):
+def orientation_rate(a, velocity_gradient, temperature, diameter, phi, psi,
+                     chi: float = 0.0, form: str = "quadrature"):
     """Material rate DA/Dt of Eq. 10 of the letter [1/s].
 
-    ``DA/Dt = W.A - A.W + phi [A.D + D.A - 2 (A:D) A] - psi T^(1/2) d^-1 A'``
+    ``DA/Dt = W.A - A.W + phi [A.D + D.A - 2 (A:D) A] - psi c d^-1 A'``
 
-    (the Jaumann form of the letter rearranged).  ``a`` and
+    (the Jaumann form of the letter rearranged), with the kick velocity c = T^(1/2) (chi =
+    0, the letter) or with the mean shear's part
+    (:mod:`~granular_fv.physics.shear_relaxation`, ``form``).  ``a`` and
     ``velocity_gradient`` are (..., 3, 3); temperature [m^2/s^2] and psi are
     broadcast over the leading axes (phi too: a scalar, or shaped (..., 1, 1));
     diameter [m].  The rate is traceless
@@ -309,7 +315,8 @@ def orientation_rate(a, velocity_gradient, temperature, diameter, phi, psi):
     a = np.asarray(a, dtype=float)
     d_, w = kinematics(velocity_gradient)
     ad = double_dot(a, d_)[..., None, None]
-    relax = (np.asarray(psi) * np.sqrt(temperature) / diameter)[..., None, None]
+    relax = relaxation_rate(velocity_gradient, temperature, diameter, psi, chi,
+                            form)[..., None, None]
     return (
         w @ a
         - a @ w
@@ -319,11 +326,11 @@ def orientation_rate(a, velocity_gradient, temperature, diameter, phi, psi):
 
 
 def orientation_rate_jacobian(a, velocity_gradient, temperature, diameter, phi, psi,
-                              directions):
+                              directions, chi: float = 0.0, form: str = "quadrature"):
     """Derivative of :func:`orientation_rate` with respect to A along ``directions``.
 
     ``J(E) = (W + phi D).E - E.(W - phi D) - 2 phi (E:D) A
-    - (2 phi (A:D) + psi T^(1/2) / d) E``
+    - (2 phi (A:D) + psi c / d) E``
 
     Eq. 10 is quadratic in A, so ``R(A + E) = R(A) + J(E) - 2 phi (E:D) E``
     exactly.  ``directions`` E is (k, 3, 3); ``a`` and ``velocity_gradient``
@@ -339,8 +346,29 @@ def orientation_rate_jacobian(a, velocity_gradient, temperature, diameter, phi, 
     right = e @ (w - phi_d)[..., None, :, :]
     ed = (d_.reshape(d_.shape[:-2] + (9,)) @ e.reshape(-1, 9).T)[..., None, None]
     scale = (2.0 * phi * double_dot(a, d_)
-             + np.asarray(psi) * np.sqrt(temperature) / diameter)[..., None, None, None]
+             + relaxation_rate(velocity_gradient, temperature, diameter, psi, chi,
+                               form))[..., None, None, None]
     return left - right - 2.0 * phi[..., None, None, None] * ed * a[..., None, :, :] - scale * e
+
+
+def orientation_rate_gradient_derivative(a, velocity_gradient, temperature, diameter, phi,
+                                         psi, directions, chi: float = 0.0,
+                                         form: str = "quadrature"):
+    """Derivative of :func:`orientation_rate` with respect to L along the velocity-gradient
+    directions G (k, 3, 3): (..., k, 3, 3) [1/s per 1/s].  The rotation and stretching
+    are linear in L (their rate at L = G without relaxation); with chi > 0 the relaxation
+    adds -d(psi c/d)/dL[G] A' (:func:`~granular_fv.physics.shear_relaxation.
+    relaxation_rate_gradient_slopes`)."""
+    a = np.asarray(a, dtype=float)
+    g = np.asarray(directions, dtype=float)
+    phi = np.asarray(phi, dtype=float)
+    linear = orientation_rate(a[..., None, :, :], g, 0.0, diameter,
+                              phi[..., None, None, None] if phi.ndim else phi, 0.0)
+    if chi == 0.0:
+        return linear
+    slopes = relaxation_rate_gradient_slopes(velocity_gradient, temperature, diameter, psi,
+                                             g, chi, form)
+    return linear - slopes[..., None, None] * (a - IDENTITY / 3.0)[..., None, :, :]
 
 
 def alignment(a):

@@ -13,6 +13,9 @@ test, tests/test_shear_kernel.py, checks them against it):
     dT*/ds = [eta* T*^(1/2) w(A) - Gamma*(T*, A)] / ((3/2) nu)
     dA/ds  = R(A; L = e_x e_y, T*, d = 1)                                       (Eq. 10)
 
+(with the optional kicks of the mean shear, chi, the kick velocity T*^(1/2) of the
+relaxation is (T* + chi)^(1/2) or T*^(1/2) + chi: :func:`kick_columns`)
+
 with eta* = eta/(rho_p d T^(1/2)), w(A) = 1 - 3 alpha (A'_xx + A'_yy) (Eq. 11: -sigma:D =
 eta gamma_dot^2 w) and Gamma* = Gamma d/(rho_p T^(3/2)) T*^(3/2) from the energy closure
 (:meth:`~granular_fv.physics.energy_closure.EnergyClosure.dissipation`, called in
@@ -126,6 +129,8 @@ class ShearConstants:
     tstar: np.ndarray  # prescribed T* (nan where T evolves)
     length_ratio: np.ndarray  # x T*^(1/2) of the correlation length L* (0: L* = 1, "none")
     closure: EnergyClosure  # Gamma of the energy balance
+    kick_quadrature: np.ndarray = 0.0  # chi of the quadrature form (T* + chi)^(1/2)
+    kick_additive: np.ndarray = 0.0  # chi of the additive form T*^(1/2) + chi
 
     # derived in __post_init__, from the fields above
     single: bool = field(init=False, repr=False)  # one point (floats)
@@ -135,6 +140,7 @@ class ShearConstants:
     sphere: bool = field(init=False, repr=False)  # the sphere closure (F = 1) at every point
     extended: bool = field(init=False, repr=False)  # Gamma divided by L* somewhere
     shear_matrix: tuple = field(init=False, repr=False)  # M by row: ((j, M[i, j]), ...)
+    kicked: bool = field(init=False, repr=False)  # the mean shear's kicks somewhere (chi > 0)
 
     def __post_init__(self):
         single = isinstance(self.nu, float)
@@ -147,6 +153,7 @@ class ShearConstants:
             "sphere": all(self.closure.is_sphere(r_g) for r_g, _, _ in groups),
             "extended": bool(self.length_ratio > 0.0) if single
             else bool(np.any(self.length_ratio)),
+            "kicked": bool(np.any(self.kick_quadrature) or np.any(self.kick_additive)),
             # M = M_0 + phi M_1 (SHEAR_MATRIX)
             "shear_matrix": tuple(tuple((j, m_0 + self.phi * m_1) for j, (m_0, m_1) in row)
                                   for row in SHEAR_MATRIX)}
@@ -248,10 +255,24 @@ def shear_constants(nu, material: Material, orientation: OrientationParameters,
         psi = per_point(orientation.relaxation(nu, r_g))
     length_ratio = per_point(ratio_coefficient(nu, e, nu_c)[0]
                              if correlation_length == "extended" else 0.0)
+    chi, form = orientation.shear_relaxation, orientation.shear_relaxation_form
     return ShearConstants(nu, r_g, nu_c, per_point(m.alpha),
                           per_point(closures.shear_viscosity_factor(nu, e, nu_c, g=g)),
                           per_point(closures.dissipation_factor(nu, e, nu_c, g=g)), psi, phi,
-                          per_point(tstar), length_ratio, closure)
+                          per_point(tstar), length_ratio, closure,
+                          per_point(chi if form == "quadrature" else 0.0),
+                          per_point(chi if form == "additive" else 0.0))
+
+
+def kick_columns(k: ShearConstants, tstar, root_t):
+    """(c, d c/d ln T*) of the kick velocity in units of d gamma_dot at unit shear rate
+    (:func:`~granular_fv.physics.shear_relaxation.kick_velocity`): (T* + chi_q)^(1/2) +
+    chi_a, which is T*^(1/2), with slope T*^(1/2)/2, where chi = 0."""
+    if not k.kicked:
+        return root_t, 0.5 * root_t
+    c_q = (math.sqrt(tstar + k.kick_quadrature) if isinstance(tstar, float)
+           else np.sqrt(tstar + k.kick_quadrature))
+    return c_q + k.kick_additive, 0.5 * tstar / c_q
 
 
 def component_rates(k: ShearConstants, u, jacobian: bool = False):
@@ -272,7 +293,8 @@ def component_rates(k: ShearConstants, u, jacobian: bool = False):
         shear = shear + v * a[j]
     heat = 1.5 * k.nu * tstar
     production = k.viscosity * root_t
-    relax = k.psi * root_t
+    kick, kick_slope = kick_columns(k, tstar, root_t)
+    relax = k.psi * kick
     coupling = 2.0 * k.phi
     stretch = coupling * shear
     deviation = [a_i - iso for a_i, iso in zip(a, _ISOTROPIC, strict=True)]
@@ -297,7 +319,7 @@ def component_rates(k: ShearConstants, u, jacobian: bool = False):
     # the A rows: d/dA of M a - 2 phi (A:D) a - psi T*^(1/2) (a - a_iso), and d/d ln T*
     diagonal = stretch + relax
     for i, row in enumerate(k.shear_matrix):
-        line = [-0.5 * relax * deviation[i], 0.0, 0.0, 0.0, 0.0, 0.0]
+        line = [-k.psi * kick_slope * deviation[i], 0.0, 0.0, 0.0, 0.0, 0.0]
         for j, m in row:
             line[1 + j] = m
         for j, v in SHEAR_TERMS:

@@ -218,7 +218,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "from T* in balance mode (default none)")
     f.add_argument("--free", action="append", default=[], metavar="NAME",
                    help="fit an energy-closure parameter held by default (b_S) or held "
-                        "because the rows cannot determine it (k, b_G, c_R)")
+                        "because the rows cannot determine it (k, b_G, c_R); letter form: chi, "
+                        "the mean shear's kicks in the relaxation of Eq. 10 (held at 0)")
+    f.add_argument("--shear-relaxation", choices=("quadrature", "additive"),
+                   default="quadrature",
+                   help="how chi's kicks add to T^(1/2): psi (T + chi (d gamma_dot)^2)^(1/2)/d "
+                        "or psi (T^(1/2) + chi d gamma_dot)/d (default quadrature)")
     f.add_argument("--sigma-tstar", type=float, default=0.02,
                    help="relative scale of T* errors (without a Tstar_err column)")
     f.add_argument("--loo", action=argparse.BooleanOptionalAction, default=None,

@@ -136,7 +136,9 @@ class Case:
                 value = "fit"
             kw[symbol] = (None if value == "fit" else ParameterTable(value, symbol == "psi")
                           if isinstance(value, list) else float(value))
-        return OrientationParameters(**kw).for_restitution(self.material.restitution)
+        return OrientationParameters(**kw, shear_relaxation=float(o.shear_relaxation),
+                                     shear_relaxation_form=o.shear_relaxation_form,
+                                     ).for_restitution(self.material.restitution)
 
     def energy_closure_model(self) -> EnergyClosure:
         """The fluctuation-energy closure (temperature.dissipation, docs/physics.md

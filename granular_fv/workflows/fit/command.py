@@ -144,7 +144,8 @@ def main(args) -> int:
                    restitution=getattr(args, "restitution", 0.95), nu_c=nu_c, sigma=sigma,
                    absolute_sigma=getattr(args, "absolute_sigma", False),
                    dissipation=getattr(args, "dissipation", "none"),
-                   free=_parse_free(getattr(args, "free", None), fixed))
+                   free=_parse_free(getattr(args, "free", None), fixed),
+                   shear_relaxation=getattr(args, "shear_relaxation", "quadrature"))
     loo, loro = getattr(args, "loo", None), getattr(args, "loro", None)
     if loo and len(data) < 2:
         raise InputError(f"--loo needs at least 2 rows (each is predicted by a fit to the "

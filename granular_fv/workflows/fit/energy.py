@@ -105,10 +105,11 @@ def energy_parameters(fixed: dict, free=(), auto=None) -> tuple[list[str], dict]
 
 def fit_energy_closure(data, phi, psi, alpha: float, restitution, nu_c: float,
                        fixed: dict, free=(), sigma_rel: float = 0.02,
-                       absolute_sigma: bool = False):
+                       absolute_sigma: bool = False, kicks=(0.0, "quadrature")):
     """Fit the closure to the measured T* in balance mode.
 
-    ``phi``, ``psi`` (n,): the fitted values at the rows; ``restitution`` (n,).
+    ``phi``, ``psi`` (n,): the fitted values at the rows; ``restitution`` (n,); ``kicks``:
+    (chi, form) of the relaxation of Eq. 10.
     Returns (estimates, stats, warnings, closure, predictions) with the predictions of
     :func:`~granular_fv.workflows.fit.model.balance_predictions` at the optimum.
     """
@@ -132,7 +133,7 @@ def fit_energy_closure(data, phi, psi, alpha: float, restitution, nu_c: float,
 
     def predict(p, keep=False):
         out = balance_predictions(nu, r_g, restitution, phi, psi, alpha, nu_c, closure_of(p),
-                                  guesses[0])
+                                  guesses[0], *kicks)
         if keep:
             guesses[0] = np.column_stack([out["Tstar"], out["A5"]])
         return out

@@ -55,10 +55,13 @@ DEFAULT_SIGMA = {"S": 0.01, "theta": 1.0, "stress": 0.02,  # S, theta [deg], rel
 #: Starting values of the letter form: the Fig. 2 caption.
 LETTER_START = {**{f"a{i}_prolate": v for i, v in enumerate(PHI_FIT_PROLATE, start=1)},
                 **{f"a{i}_oblate": v for i, v in enumerate(PHI_FIT_OBLATE, start=1)},
-                **{f"b{i}": v for i, v in enumerate(PSI_FIT, start=1)}, "b4": 0.0}
+                **{f"b{i}": v for i, v in enumerate(PSI_FIT, start=1)}, "b4": 0.0, "chi": 0.0}
 LETTER_BOUNDS = {"a1": (0.0, 5.0), "a2": (-100.0, 100.0), "a3": (0.05, 10.0),
                  "a4": (-5.0, 5.0), "b1": (1e-8, 100.0), "b2": (-20.0, 20.0),
-                 "b3": (0.0, 20.0), "b4": (0.0, 100.0)}
+                 "b3": (0.0, 20.0), "b4": (0.0, 100.0), "chi": (0.0, 100.0)}
+#: Letter-form parameters held at 0 unless freed (--free) or held elsewhere (--fix): chi,
+#: the mean shear's kicks in the relaxation of Eq. 10 (physics/shear_relaxation.py).
+LETTER_HELD = ("chi",)
 #: psi at or below this is the bound 0 of the fit: the data do not determine it.
 PSI_DETERMINED = 1e-6
 
@@ -110,8 +113,8 @@ def _alignment_errors(data, sigma) -> str:
     return f"the assumed errors (sigma_S = {sigma['S']:g}, sigma_theta = {sigma['theta']:g})"
 
 
-def _alignment_residuals(data, phi, psi, s_err, t_err):
-    s, theta, _ = predicted_alignment(phi, psi, data["Tstar"].to_numpy())
+def _alignment_residuals(data, phi, psi, s_err, t_err, chi=0.0, form="quadrature"):
+    s, theta, _ = predicted_alignment(phi, psi, data["Tstar"].to_numpy(), chi, form)
     r = np.concatenate([(s - data["S"].to_numpy()) / s_err,
                         wrap_degrees(theta - data["theta"].to_numpy()) / t_err])
     return np.where(np.isfinite(r), r, 1e6)  # no steady A within the evaluation budget
@@ -195,10 +198,12 @@ def _letter_shape_warnings(data, free) -> list[str]:
     return out
 
 
-def _fit_letter(data, fixed, sigma, absolute_sigma, restitution):
+def _fit_letter(data, fixed, sigma, absolute_sigma, restitution, free=(),
+                form="quadrature"):
     names = _letter_parameters(data)
     if "b4" not in names and fixed.get("b4", 0.0) != 0.0:  # held on rows of one restitution
         names.append("b4")
+    names += [k for k in LETTER_HELD if k in free or k in fixed]
     free = [k for k in names if k not in fixed]
     if not free:
         raise InputError("--fix holds every parameter; nothing to fit")
@@ -220,11 +225,14 @@ def _fit_letter(data, fixed, sigma, absolute_sigma, restitution):
         return (alignment_parameter_form(r_g, pro, obl),
                 relaxation_parameter_form(nu, r_g, b, restitution))
 
+    def kicks(p):
+        return dict(zip(names, full(p), strict=True)).get("chi", 0.0)
+
     def residuals(p):
         phi, psi = parameters(p)
         if np.any(np.abs(phi) >= 1.0) or not np.all(np.isfinite(psi)) or np.any(psi < 0):
             return np.full(2 * len(data), 1e6)
-        return _alignment_residuals(data, phi, psi, s_err, t_err)
+        return _alignment_residuals(data, phi, psi, s_err, t_err, kicks(p), form)
 
     lo = [LETTER_BOUNDS[k.split("_")[0]][0] for k in free]
     hi = [LETTER_BOUNDS[k.split("_")[0]][1] for k in free]
@@ -255,7 +263,9 @@ def _fit_letter(data, fixed, sigma, absolute_sigma, restitution):
     pro, obl, b = letter_values(names, full(res.x))
     params = OrientationParameters(phi_prolate=tuple(map(float, pro)),
                                    phi_oblate=tuple(map(float, obl)),
-                                   psi_coefficients=tuple(map(float, b)))
+                                   psi_coefficients=tuple(map(float, b)),
+                                   shear_relaxation=float(kicks(res.x)),
+                                   shear_relaxation_form=form)
     return estimates, stats, warnings, phi, psi, params
 
 
@@ -263,11 +273,13 @@ def _check_fixed(fixed, form, data, dissipation, free):
     energy = list(ENERGY_NAMES) if dissipation == "shape" else []
     # b4 may be held on rows of one restitution too (where it is not fitted): the same
     # options then serve the fits of leave-one-restitution-out, whose psi carries it
-    letter = [*dict.fromkeys(_letter_parameters(data) + ["b4"])] if form == "letter" else []
+    letter = ([*dict.fromkeys(_letter_parameters(data) + ["b4", *LETTER_HELD])]
+              if form == "letter" else [])
     known = letter + ["alpha", *energy]
     unknown = [k for k in fixed if k not in known]
-    if unknown or (free and not energy):
-        name = unknown[0] if unknown else free[0]
+    loose = [k for k in free if k not in letter and not energy]
+    if unknown or loose:
+        name = unknown[0] if unknown else loose[0]
         hint = " (energy-closure parameters need --dissipation shape)" if name in \
             ENERGY_NAMES and not energy else ""
         raise InputError(f"--{'fix' if unknown else 'free'} {name}: not a parameter of this "
@@ -293,7 +305,8 @@ def fit_measurements(data: pd.DataFrame, form: str = "constant", per=("r_g",),
                      fixed: dict | None = None, restitution: float = 0.95,
                      nu_c: float = 0.67, sigma: dict | None = None,
                      absolute_sigma: bool = False, fit_alpha: bool = True,
-                     dissipation: str | None = None, free=(), quiet: bool = False) -> FitResult:
+                     dissipation: str | None = None, free=(), quiet: bool = False,
+                     shear_relaxation: str = "quadrature") -> FitResult:
     """Fit phi, psi (and alpha if a stress column is present; and the energy closure
     with ``dissipation = "shape"``) to checked data.
 
@@ -301,7 +314,9 @@ def fit_measurements(data: pd.DataFrame, form: str = "constant", per=("r_g",),
     "constant" (one phi, psi per group of ``per`` columns) or "letter" (the
     Fig. 2 forms; ``fixed`` holds chosen parameters, e.g. {"a1_prolate": 0.75};
     also "alpha" and the closure's "c", "k", "b_G", "b_S").  ``free``: closure
-    parameters held by default to fit (b_S).  ``sigma``: measurement scales
+    parameters held by default to fit (b_S), or chi of the letter form (the mean shear's
+    kicks in Eq. 10, added to T^(1/2) as ``shear_relaxation``: "quadrature" or
+    "additive").  ``sigma``: measurement scales
     {"S", "theta" [deg], "stress", "Tstar" (relative)} where the data have no error
     columns.  Warnings are logged (unless ``quiet``) and kept in ``warnings``.
     """
@@ -321,11 +336,13 @@ def fit_measurements(data: pd.DataFrame, form: str = "constant", per=("r_g",),
         params = _tables(data, tuple(per), phi, psi)
     elif form == "letter":
         letter_fixed = {k: v for k, v in fixed.items() if k in LETTER_START}
-        estimates, stats, warnings, phi, psi, params = _fit_letter(data, letter_fixed, sigma,
-                                                                   absolute_sigma, e_rows)
+        estimates, stats, warnings, phi, psi, params = _fit_letter(
+            data, letter_fixed, sigma, absolute_sigma, e_rows, free, shear_relaxation)
     else:
         raise InputError(f"--form {form!r}: must be one of 'constant', 'letter'")
-    s, theta, a5 = predicted_alignment(phi, psi, data["Tstar"].to_numpy())
+    kicks = ((params.shear_relaxation, params.shear_relaxation_form) if params is not None
+             else (0.0, "quadrature"))
+    s, theta, a5 = predicted_alignment(phi, psi, data["Tstar"].to_numpy(), *kicks)
     rows = data.copy()
     rows["phi"], rows["psi"] = phi, psi
     rows["S_model"], rows["theta_model"] = s, theta
@@ -354,7 +371,9 @@ def fit_measurements(data: pd.DataFrame, form: str = "constant", per=("r_g",),
                 f"ask for no relaxation, e.g. S = 1): balance mode has no steady state to "
                 f"calibrate the energy closure against")
         est, stats["energy"], more, result.closure, pred = fit_energy_closure(
-            data, phi, psi, alpha, e_rows, nu_c, fixed, free, sigma["Tstar"], absolute_sigma)
+            data, phi, psi, alpha, e_rows, nu_c, fixed,
+            tuple(k for k in free if k not in LETTER_HELD), sigma["Tstar"], absolute_sigma,
+            kicks)
         estimates += est
         warnings += more
         for name in ("Tstar", "S", "theta", "viscosity_star"):

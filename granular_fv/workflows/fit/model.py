@@ -23,11 +23,13 @@ from granular_fv.physics.tensors import simple_shear_gradient, unpack_orientatio
 from granular_fv.problems.homogeneous_shear import HomogeneousShear, SteadyStateError
 
 
-def steady_orientation(phi, psi, tstar, tol: float = 1e-13, max_iter: int = 50) -> np.ndarray:
+def steady_orientation(phi, psi, tstar, tol: float = 1e-13, max_iter: int = 50,
+                       chi: float = 0.0, form: str = "quadrature") -> np.ndarray:
     """Steady A of Eq. 10 in homogeneous simple shear with prescribed T*, row by row.
 
     ``phi``, ``psi`` (dimensionless) and ``tstar`` = T/(d gamma_dot)^2 are
-    arrays (n,); returns A as five components (n, 5).  Batched Newton on
+    arrays (n,); ``chi``, ``form``: the mean shear's kicks in the relaxation
+    (:mod:`~granular_fv.physics.shear_relaxation`); returns A as five components (n, 5).  Batched Newton on
     (A_xx, A_yy, A_xy) (A_xz = A_yz = 0 in simple shear) from the isotropic
     state, with the exact Jacobian of Eq. 10
     (:func:`granular_fv.physics.orientation.orientation_rate_jacobian`); rows
@@ -50,7 +52,8 @@ def steady_orientation(phi, psi, tstar, tol: float = 1e-13, max_iter: int = 50) 
         return unpack_orientation(a5)
 
     def rate(x):
-        da = orientation_rate(orientation_of(x), l, tstar, 1.0, phi[:, None, None], psi)
+        da = orientation_rate(orientation_of(x), l, tstar, 1.0, phi[:, None, None], psi, chi,
+                              form)
         return da[:, rows, cols]
 
     x = np.tile([1 / 3, 1 / 3, 0.0], (n, 1))
@@ -58,7 +61,7 @@ def steady_orientation(phi, psi, tstar, tol: float = 1e-13, max_iter: int = 50) 
     for _ in range(max_iter):
         f = rate(x)
         jac = orientation_rate_jacobian(orientation_of(x), l, tstar, 1.0, phi, psi,
-                                        directions)[:, :, rows, cols].swapaxes(1, 2)
+                                        directions, chi, form)[:, :, rows, cols].swapaxes(1, 2)
         try:
             step = np.linalg.solve(jac, -f[..., None])[..., 0]
         except np.linalg.LinAlgError:
@@ -72,8 +75,9 @@ def steady_orientation(phi, psi, tstar, tol: float = 1e-13, max_iter: int = 50) 
     resid = np.max(np.abs(rate(x)), axis=1)
     bad = ~((resid < 1e-10) & orientation_admissible(unpack_orientation(a5)))
     for i in np.flatnonzero(bad):
-        problem = HomogeneousShear(Material(1.0, 1.0), OrientationParameters(phi[i], psi[i]),
-                                   0.5, 1.0, "prescribed", float(tstar[i]))
+        problem = HomogeneousShear(Material(1.0, 1.0), OrientationParameters(
+            phi[i], psi[i], shear_relaxation=chi, shear_relaxation_form=form), 0.5, 1.0,
+            "prescribed", float(tstar[i]))
         try:
             a5[i] = problem.steady_state()[1]
         except SteadyStateError:
@@ -81,9 +85,10 @@ def steady_orientation(phi, psi, tstar, tol: float = 1e-13, max_iter: int = 50) 
     return a5
 
 
-def predicted_alignment(phi, psi, tstar) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def predicted_alignment(phi, psi, tstar, chi: float = 0.0, form: str = "quadrature"
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(S, theta [deg], A5) of the steady Eq. 10 for each row."""
-    a5 = steady_orientation(phi, psi, tstar)
+    a5 = steady_orientation(phi, psi, tstar, chi=chi, form=form)
     s, _, theta = alignment(unpack_orientation(a5))
     return s, theta, a5
 
@@ -106,13 +111,15 @@ def wrap_degrees(d):
 
 
 def balance_predictions(nu, r_g, restitution, phi, psi, alpha, nu_c, closure,
-                        guesses=None) -> dict[str, np.ndarray]:
+                        guesses=None, chi: float = 0.0, form: str = "quadrature"
+                        ) -> dict[str, np.ndarray]:
     """Steady homogeneous shear in balance mode, row by row: T* from the energy balance
     with ``closure`` (:class:`~granular_fv.physics.energy_closure.EnergyClosure`), A from
     Eq. 10 with that T*; the product's prediction without a measured T.
 
     ``nu``, ``r_g``, ``restitution``, ``phi``, ``psi`` are arrays (n,) (phi, psi at
-    each row's nu and r_g); ``guesses`` optional scaled start states (n, 6).  Returns
+    each row's nu and r_g); ``guesses`` optional scaled start states (n, 6); ``chi``,
+    ``form`` the mean shear's kicks in the relaxation of Eq. 10.  Returns
     ``Tstar``, ``S``, ``theta`` [deg], ``viscosity_star`` (Eq. 11) and ``A5`` (n, 5); a
     row without a steady state gets nan.
     """
@@ -121,7 +128,8 @@ def balance_predictions(nu, r_g, restitution, phi, psi, alpha, nu_c, closure,
     for i in range(n):
         problem = HomogeneousShear(
             Material(1.0, 1.0, float(restitution[i]), float(r_g[i]), float(alpha), nu_c),
-            OrientationParameters(float(phi[i]), float(psi[i])), float(nu[i]), 1.0,
+            OrientationParameters(float(phi[i]), float(psi[i]), shear_relaxation=chi,
+                                  shear_relaxation_form=form), float(nu[i]), 1.0,
             energy_closure=closure.for_restitution(float(restitution[i])))
         guess = None if guesses is None or not np.all(np.isfinite(guesses[i])) else guesses[i]
         try:

@@ -112,6 +112,9 @@ def parameters_toml(result: FitResult, source: str = "") -> str:
                          f"# a1..a4 prolate, then oblate")
             names = "b1, b2, b3, b4" if len(o.psi_coefficients) > 3 else "b1, b2, b3"
             lines.append(f"psi = {_toml_value(o.psi_coefficients)}  # {names}")
+            if o.shear_relaxation != 0.0:
+                lines.append(f"shear_relaxation = {_number(o.shear_relaxation)}  # chi")
+                lines.append(f'shear_relaxation_form = "{o.shear_relaxation_form}"')
         else:
             kind = "[nu, r_g, value]" if o.phi.per_nu else "[r_g, value]"
             lines.append(f"# tables, rows {kind}, interpolated (docs/physics.md section 5)")

@@ -37,7 +37,8 @@ def _predict_row(result, row, restitution: float) -> dict:
     psi = np.atleast_1d(result.orientation.for_restitution(e[0]).relaxation(nu, r_g))
     psi = psi.astype(float)
     alpha = result.alpha if result.alpha is not None else 1.0
-    s, theta, a5 = predicted_alignment(phi, psi, np.array([row["Tstar"]]))
+    kicks = (result.orientation.shear_relaxation, result.orientation.shear_relaxation_form)
+    s, theta, a5 = predicted_alignment(phi, psi, np.array([row["Tstar"]]), *kicks)
     out["S_error"] = float(s[0] - row["S"])
     out["theta_error"] = float(wrap_degrees(theta[0] - row["theta"]))
     if "viscosity_star" in row:
@@ -45,7 +46,7 @@ def _predict_row(result, row, restitution: float) -> dict:
         out["viscosity_error"] = float(visc / row["viscosity_star"] - 1.0)
     if result.closure is not None:
         pred = balance_predictions(nu, np.array([r_g]), e, phi, psi, alpha, result.nu_c,
-                                   result.closure)
+                                   result.closure, None, *kicks)
         out["Tstar_balance_error"] = float(pred["Tstar"][0] / row["Tstar"] - 1.0)
         out["S_balance_error"] = float(pred["S"][0] - row["S"])
         out["theta_balance_error"] = float(wrap_degrees(pred["theta"][0] - row["theta"]))
