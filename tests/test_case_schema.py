@@ -31,7 +31,7 @@ EXPECTED_KEYS = {
     "homogeneous_shear": {
         "case": {"kind", "title"},
         "material": {"density", "diameter", "restitution", "aspect_ratio", "alpha", "nu_c"},
-        "orientation": {"phi", "psi", "initial"},
+        "orientation": {"phi", "psi", "initial", "shear_relaxation", "shear_relaxation_form"},
         "temperature": {"mode", "tstar", "initial_tstar", "dissipation", "correlation_length"},
         "flow": {"shear_rate", "nu"},
         "run": {"method", "t_end", "steady_tol", "max_wall_time", "max_steps"},
@@ -40,7 +40,8 @@ EXPECTED_KEYS = {
     "shear_cell": {
         "case": {"kind", "title"},
         "material": {"density", "diameter", "restitution", "aspect_ratio", "alpha", "nu_c"},
-        "orientation": {"phi", "psi", "initial", "diffusivity"},
+        "orientation": {"phi", "psi", "initial", "diffusivity", "shear_relaxation",
+                        "shear_relaxation_form"},
         "temperature": {"mode", "tstar", "initial_tstar", "density_gradient_flux",
                         "dissipation", "correlation_length"},
         "flow": {"nu", "wall_speed", "initial_perturbation", "seed_amplitude", "seed_modes",
@@ -56,7 +57,8 @@ EXPECTED_KEYS = {
     "chute": {
         "case": {"kind", "title"},
         "material": {"density", "diameter", "restitution", "aspect_ratio", "alpha", "nu_c"},
-        "orientation": {"phi", "psi", "initial", "diffusivity"},
+        "orientation": {"phi", "psi", "initial", "diffusivity", "shear_relaxation",
+                        "shear_relaxation_form"},
         "temperature": {"mode", "tstar", "density_gradient_flux", "dissipation",
                         "correlation_length"},
         "flow": {"nu", "layer_depth", "start", "seed_amplitude", "seed_modes", "seed"},
