@@ -1,9 +1,12 @@
 """chi, the mean shear's kicks in the relaxation of Eq. 10, as a parameter of the letter form
 of ``granular-fv fit`` (docs/physics.md section 5)."""
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import ROOT, cli_inprocess
 
 from granular_fv.physics.material import Material
 from granular_fv.physics.orientation import (
@@ -62,3 +65,45 @@ def test_chi_is_held_at_zero_unless_freed():
     assert "chi" not in [e.name for e in result.estimates]
     assert result.orientation.shear_relaxation == 0.0
     assert result.stats["all"]["chi2"] > 1.0  # the letter's rate cannot follow the kicks
+
+
+DATA = [ROOT / "tests" / "data" / "dem_rods_shear.csv",
+        ROOT / "tests" / "data" / "dem_rods_shear_e06.csv"]
+#: The calibration of docs/physics.md section 4 with chi in place of psi's restitution
+#: factor b4: a1, a4 at the caption's values, the damped-rotation exchange, chi freed.
+FIX = "a1_prolate=0.75,a4_prolate=0.05,b_G=0,k_R=4,b4=0"
+FREE = "b_C,a_R,chi"
+
+
+def calibrate(out, *extra):
+    proc = cli_inprocess("fit", *DATA, "--form", "letter", "--dissipation", "shape",
+                         "--fix", FIX, "--free", FREE, "--no-plots", "-o", out, *extra)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_calibration_with_chi_meets_the_in_sample_targets(tmp_path):
+    """On all ten rows, balance mode: T* within 10 % and S within 0.05 (the issue's
+    in-sample targets; theta, limited by phi(r_g), is reported in docs/physics.md); the
+    parameters file carries chi into a case."""
+    out = calibrate(tmp_path / "fit", "--no-loo", "--no-loro")
+    rows = pd.read_csv(out / "rows.csv")
+    assert len(rows) == 10
+    assert np.max(np.abs(rows["Tstar_balance_residual"])) < 0.10
+    assert np.max(np.abs(rows["S_balance_residual"])) < 0.05
+    fitted = json.loads((out / "parameters.json").read_text())["parameters"]
+    assert fitted["chi"]["value"] > 0.0 and not fitted["chi"]["fixed"]
+    assert f"shear_relaxation = {fitted['chi']['value']:.6g}" in (
+        out / "parameters.toml").read_text()
+
+
+@pytest.mark.slow
+def test_calibration_with_chi_leave_one_out(tmp_path):
+    """Each row predicted by the calibration on the other nine (the row is never in the fit
+    that predicts it): T* within 15 % and S within 0.06 (the issue's leave-one-out
+    targets)."""
+    out = calibrate(tmp_path / "loo", "--loo", "--no-loro")
+    loo = pd.read_csv(out / "leave_one_out.csv")
+    assert len(loo) == 10 and "failed" not in loo
+    assert np.max(np.abs(loo["Tstar_balance_error"])) < 0.15
+    assert np.max(np.abs(loo["S_balance_error"])) < 0.06
