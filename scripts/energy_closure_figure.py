@@ -25,10 +25,11 @@ Across restitution (docs/figures/energy_closure_restitution.png): T*, S and thet
 for the rods of both shared data files (e_n = 0.95 and 0.6), the measurements, the product
 calibrated on all ten rows in one command (``granular-fv fit tests/data/dem_rods_shear.csv
 tests/data/dem_rods_shear_e06.csv --form letter --dissipation shape --fix
-a1_prolate=0.75,a4_prolate=0.05,b_G=0,k_R=4 --free b_C,a_R``) in balance mode (solid), the same
+a1_prolate=0.75,a4_prolate=0.05,b_G=0,k_R=4,b4=0 --free b_C,a_R,chi``: the mean shear's kicks chi
+in the relaxation in place of psi's restitution factor) in balance mode (solid), the same
 phi, psi, alpha with the sphere closure in balance mode (dotted), and at e_n = 0.6 the
-prediction of the two-temperature closure with a_R = 1, p_R = 1 calibrated on the e_n = 0.95
-rows alone (dashed; its psi has no restitution factor).  Runs in about 30 s.
+prediction of the two-temperature closure with a_R = 1, p_R = 1 and the kinetic chi = 1/18
+calibrated on the e_n = 0.95 rows alone (dashed).  Runs in about 30 s.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ import numpy as np  # noqa: E402
 from granular_fv.physics.energy_closure import SPHERE  # noqa: E402
 from granular_fv.physics.material import Material  # noqa: E402
 from granular_fv.physics.orientation import OrientationParameters  # noqa: E402
+from granular_fv.physics.shear_relaxation import KINETIC_CHI  # noqa: E402
 from granular_fv.problems.homogeneous_shear import HomogeneousShear  # noqa: E402
 from granular_fv.workflows.fit import (  # noqa: E402
     fit_measurements,
@@ -59,12 +61,13 @@ OUT_RESTITUTION = ROOT / "docs" / "figures" / "energy_closure_restitution.png"
 #: The calibration across restitution (docs/physics.md section 4): the letter form's a1, a4
 #: held at the caption's values (two shapes fix two a's), the gradual density fading of the
 #: closure off (b_G = 0: the dense-limit switch b_C carries it), the exchange as |r_g|^4.
-LETTER_FIXED = {"a1_prolate": 0.75, "a4_prolate": 0.05, "b_G": 0.0, "k_R": 4.0}
+LETTER_FIXED = {"a1_prolate": 0.75, "a4_prolate": 0.05, "b_G": 0.0, "k_R": 4.0, "b4": 0.0}
 #: The two-temperature closure whose e-dependence is fixed before any fit (a_R = 1, the
 #: frictionless rods' ratio of exchange to rotational loss for small lever arms; p_R = 1, the
-#: dense switch hinders the exchange): calibrated on one restitution, it predicts the other.
+#: dense switch hinders the exchange) and the kinetic chi of the relaxation: calibrated on one
+#: restitution, it predicts the other.
 TRANSFER_FIXED = {"a1_prolate": 0.75, "a4_prolate": 0.05, "b_G": 0.0, "c": 0.0, "k": 2.0,
-                  "a_R": 1.0, "p_R": 1.0}
+                  "a_R": 1.0, "p_R": 1.0, "chi": KINETIC_CHI}
 NU_C = 0.67
 COLOURS = {1 / 3: "tab:blue", 0.5: "tab:red"}
 PANELS = (("Tstar", "T* = T/(d gamma_dot)^2"), ("S", "S"), ("theta", "theta [deg]"),
@@ -139,7 +142,7 @@ def restitution_figure() -> None:
     """T*, S, theta against nu at both restitutions: data, calibrated product, sphere."""
     data = read_tables([DATA, DATA_E06], NU_C)
     result = fit_measurements(data, form="letter", fixed=LETTER_FIXED, dissipation="shape",
-                              free=("b_C", "a_R"), quiet=True)
+                              free=("b_C", "a_R", "chi"), quiet=True)
     alpha, orientation, closure = result.alpha, result.orientation, result.closure
     transfer = fit_measurements(data[data["e_n"] == 0.95], form="letter",
                                 fixed=TRANSFER_FIXED, dissipation="shape",
@@ -174,7 +177,8 @@ def restitution_figure() -> None:
     handles = [plt.Line2D([], [], ls=s, color="k") for s in ("-", ":", "--")]
     axes[0].legend(handles, ["calibrated product (balance mode)",
                              "calibrated phi, psi, alpha; sphere closure (balance)",
-                             "e_n = 0.6 predicted from the e_n = 0.95 rows (a_R = 1)"],
+                             "e_n = 0.6 predicted from the e_n = 0.95 rows (a_R = 1, "
+                             "chi = 1/18)"],
                    fontsize=7, loc="lower left")
     axes[1].legend(fontsize=7, loc="upper left")
     fig.suptitle("Rods in homogeneous shear at e_n = 0.95 and 0.6: one calibration on all "

@@ -23,6 +23,11 @@ from granular_fv.physics.tensors import kinematics
 
 #: The ways the shear part is added to T^(1/2).
 FORMS = ("quadrature", "additive")
+#: chi of the quadrature form from the mean square relative velocity at contact of two
+#: grains at distance d along an isotropically distributed normal n in simple shear: the
+#: fluctuations give 6 T, the mean shear (d gamma_dot n_y)^2 averaged over n, (d gamma_dot)^2/3,
+#: so that <g^2> = 6 (T + (d gamma_dot)^2/18) (docs/physics.md section 5).
+KINETIC_CHI = 1.0 / 18.0
 
 
 def kick_velocity(temperature, shear_speed, chi: float = 0.0, form: str = "quadrature"):
