@@ -30,8 +30,12 @@ from granular_fv.physics.orientation import (
     orientation_rate_jacobian,
 )
 from granular_fv.physics.shear_relaxation import kick_velocity, kick_velocity_slopes
-from granular_fv.physics.tensors import kinematics
-from granular_fv.physics.tensors import ISOTROPIC, pack_orientation, unpack_orientation
+from granular_fv.physics.tensors import (
+    ISOTROPIC,
+    kinematics,
+    pack_orientation,
+    unpack_orientation,
+)
 
 
 def orientation_linearisation(engine, a5, grad, temperature, psi):

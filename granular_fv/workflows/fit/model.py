@@ -29,7 +29,8 @@ def steady_orientation(phi, psi, tstar, tol: float = 1e-13, max_iter: int = 50,
 
     ``phi``, ``psi`` (dimensionless) and ``tstar`` = T/(d gamma_dot)^2 are
     arrays (n,); ``chi``, ``form``: the mean shear's kicks in the relaxation
-    (:mod:`~granular_fv.physics.shear_relaxation`); returns A as five components (n, 5).  Batched Newton on
+    (:mod:`~granular_fv.physics.shear_relaxation`); returns A as five components
+    (n, 5).  Batched Newton on
     (A_xx, A_yy, A_xy) (A_xz = A_yz = 0 in simple shear) from the isotropic
     state, with the exact Jacobian of Eq. 10
     (:func:`granular_fv.physics.orientation.orientation_rate_jacobian`); rows
