@@ -8,8 +8,11 @@ laws; the case key and the engine's Eq. 10 rows.
 
 import numpy as np
 import pytest
+from helpers import CASES
 from scipy.optimize import root
 
+from granular_fv import load_case, run
+from granular_fv.io.case import CaseError
 from granular_fv.physics import balance
 from granular_fv.physics.energy_closure import EnergyClosure
 from granular_fv.physics.fields import A_ROWS, FIELDS, NU, TEMP, VX
@@ -176,3 +179,34 @@ def test_shear_cell_rows_are_the_pointwise_rate():
     fd = (orientation_rate(a, grad[0] + h * unit, TEMPERATURE, DIAMETER, PHI, PSI, 0.7)
           - orientation_rate(a, grad[0] - h * unit, TEMPERATURE, DIAMETER, PHI, PSI, 0.7)) / (2 * h)
     np.testing.assert_allclose(slopes[0, :, 0], pack_orientation(fd), rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("form", ["quadrature", "additive"])
+def test_adiabatic_shear_cell_with_the_kicks_is_homogeneous(tmp_path, form):
+    """The adiabatic no-slip cell with chi > 0 reaches the homogeneous steady state of the
+    0-D kernel with the same kicks (T*, S, theta, tau to 1e-6, the cell's steady
+    tolerance), a state the kicks move (S by more than 0.01)."""
+    case = load_case(CASES / "shear_cell_adiabatic.toml",
+                     {"grid.ny": 30, "output.progress": 0.0,
+                      "orientation.shear_relaxation": 0.8,
+                      "orientation.shear_relaxation_form": form})
+    assert case.orientation_model().shear_relaxation == 0.8
+    result = run(case, tmp_path / "cell.h5")
+    assert result.status == "steady"
+    prob = HomogeneousShear(case.material_model(), case.orientation_model(), case.flow.nu,
+                            case.shear_rate())
+    ref = prob.diagnostics(*prob.steady_state())
+    for name in ("Tstar", "S", "theta", "tau"):
+        assert abs(result.final[name] / ref[name] - 1) < 1e-6, (name, result.final[name])
+    plain = HomogeneousShear(case.material_model(), OrientationParameters(), case.flow.nu,
+                             case.shear_rate())
+    assert abs(plain.diagnostics(*plain.steady_state())["S"] - ref["S"]) > 0.01
+
+
+def test_two_dimensional_mesh_refuses_the_kicks():
+    with pytest.raises(CaseError, match=r"orientation.shear_relaxation = 0.5: the 2D engine "
+                                        r"\(grid.nx = 32\).*must be 0 with grid.nx > 1"):
+        load_case(CASES / "shear_cell_2d.toml", {"orientation.shear_relaxation": 0.5})
+    with pytest.raises(CaseError, match="orientation.shear_relaxation_form"):
+        load_case(CASES / "homogeneous_shear.toml",
+                  {"orientation.shear_relaxation_form": "cubic"})
