@@ -41,3 +41,21 @@ def test_the_first_step_of_the_case_passes_the_sweep_test():
     trace = trace_step(sim, 0.0, case.run.dt, case.solver.max_sweeps, sim.engine.geometry.y,
                        case.material.diameter)
     assert any(update < needed for update, needed in trace)
+
+
+def test_the_sweep_test_leaves_out_every_field_of_near_vacuum_cells_only():
+    from granular_fv.model.engine import SweepSettings
+    from granular_fv.model.sweeps import sweep_change
+    from granular_fv.numerics.fields import NF, NU
+
+    settings = SweepSettings(nu_floor=1e-12, nu_vacuum=1e-4)
+    q0 = np.ones((NF, 4))
+    q0[NU] = [0.5, 2e-4, 5e-5, 0.3]  # cell 2 is near vacuum in the first iterate
+    q1 = q0 + 1.0
+    q1[NU] = [0.6, 1e-12, 6e-5, 0.4]  # cell 1 falls to the floor in the second
+    change = sweep_change(q0, q1, settings)
+    assert np.all(change[:, [1, 2]] == 0.0)
+    assert np.allclose(change[:, [0, 3]], np.abs(q1 - q0)[:, [0, 3]])
+    assert np.all(change[:, [0, 3]] > 0.0)
+    # without a near-vacuum value (the shear cells), every cell is tested
+    assert np.array_equal(sweep_change(q0, q1, SweepSettings()), np.abs(q1 - q0))

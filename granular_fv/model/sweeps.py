@@ -35,14 +35,15 @@ def admissible(q: np.ndarray, nu_c: float) -> bool:
 
 
 def sweep_change(q0: np.ndarray, q1: np.ndarray, settings) -> np.ndarray:
-    """|q1 - q0| of a sweep, without the nu of near-vacuum cells, below ``nu_vacuum``
-    (or at the floor) in either iterate: next to the floor the linear solve and the
-    floor take turns, and the sweeps would never settle; such cells hold a negligible
-    mass, and the exact-mass step keeps the hold-up."""
+    """|q1 - q0| of a sweep, without the near-vacuum cells: every field of a cell whose
+    nu is below ``nu_vacuum`` (or at the floor) in either iterate is left out.  Next to the
+    floor the linear solve and the floor take turns, and the sweeps would never settle;
+    such cells hold a negligible mass, and with it a negligible momentum, energy and
+    orientation (docs/numerics.md, "Sweeps"), and the exact-mass step keeps the hold-up."""
     change = np.abs(q1 - q0)
     vacuum = max(settings.nu_floor, settings.nu_vacuum)
     if vacuum > 0.0:
-        change[NU, (q0[NU] <= vacuum) | (q1[NU] <= vacuum)] = 0.0
+        change[:, (q0[NU] <= vacuum) | (q1[NU] <= vacuum)] = 0.0
     return change
 
 
