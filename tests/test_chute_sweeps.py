@@ -59,3 +59,22 @@ def test_the_sweep_test_leaves_out_every_field_of_near_vacuum_cells_only():
     assert np.all(change[:, [0, 3]] > 0.0)
     # without a near-vacuum value (the shear cells), every cell is tested
     assert np.array_equal(sweep_change(q0, q1, SweepSettings()), np.abs(q1 - q0))
+
+
+def test_the_steady_residual_leaves_out_near_vacuum_cells():
+    """A near-vacuum cell's momentum rows, divided by its inertia rho_p nu V, are no measure
+    of a steady layer: its v_y may take any value among vacuum neighbours."""
+    import dataclasses
+
+    from granular_fv.numerics.fields import NU, VY
+
+    case, sim = start_state()
+    engine, q = sim.engine, np.array(sim.model.state)
+    q[NU, -20:] = engine.sweep_settings.nu_floor  # an atmosphere at the floor
+    args = (0.0, sim.scales, sim.schedule.time_scale)
+    kicked = q.copy()
+    kicked[VY, -10] += 1.0  # a vacuum cell between vacuum cells
+    assert engine.steady_rate(kicked, *args) == engine.steady_rate(q, *args)
+    every_cell = dataclasses.replace(engine.sweep_settings, nu_vacuum=0.0, nu_floor=0.0)
+    engine.sweep_settings = every_cell
+    assert engine.steady_rate(kicked, *args) > 10.0 * engine.steady_rate(q, *args)

@@ -135,12 +135,14 @@ class Engine2D:
     def steady_rate(self, q: np.ndarray, t: float, scales: np.ndarray,
                     time_scale: float) -> float:
         """max |r/m| time_scale / scale over the rows with a transient term (the 1D
-        engine's measure, :meth:`Engine.steady_rate`), r the 2D residual."""
+        engine's measure, :meth:`Engine.steady_rate`, without the near-vacuum cells), r the
+        2D residual."""
         r = self.residual(q, q, t, None)
         inertia = self.transient
         rows = np.all(inertia > 0.0, axis=1)
-        rate = np.abs(r[rows] / inertia[rows]) * time_scale / scales[rows, None]
-        return float(np.max(rate))
+        cells = ~sweeps.near_vacuum(np.asarray(q)[NU], self.sweep_settings)
+        rate = np.abs(r[rows][:, cells] / inertia[rows][:, cells]) * time_scale
+        return float(np.max(rate / scales[rows, None], initial=0.0))
 
     # -- one implicit step -----------------------------------------------------------------
 

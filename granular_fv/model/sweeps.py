@@ -34,16 +34,22 @@ def admissible(q: np.ndarray, nu_c: float) -> bool:
                 and np.all(q[NU] < nu_c))
 
 
-def sweep_change(q0: np.ndarray, q1: np.ndarray, settings) -> np.ndarray:
-    """|q1 - q0| of a sweep, without the near-vacuum cells: every field of a cell whose
-    nu is below ``nu_vacuum`` (or at the floor) in either iterate is left out.  Next to the
-    floor the linear solve and the floor take turns, and the sweeps would never settle;
-    such cells hold a negligible mass, and with it a negligible momentum, energy and
-    orientation (docs/numerics.md, "Sweeps"), and the exact-mass step keeps the hold-up."""
-    change = np.abs(q1 - q0)
+def near_vacuum(nu: np.ndarray, settings) -> np.ndarray:
+    """The cells whose nu is at most ``nu_vacuum`` (or the floor): a near vacuum, whose
+    mass, and with it momentum, energy and orientation, is negligible (none without
+    a ``nu_vacuum``)."""
     vacuum = max(settings.nu_floor, settings.nu_vacuum)
-    if vacuum > 0.0:
-        change[:, (q0[NU] <= vacuum) | (q1[NU] <= vacuum)] = 0.0
+    return nu <= vacuum if vacuum > 0.0 else np.zeros(np.shape(nu), bool)
+
+
+def sweep_change(q0: np.ndarray, q1: np.ndarray, settings) -> np.ndarray:
+    """|q1 - q0| of a sweep, without the near-vacuum cells (:func:`near_vacuum` in either
+    iterate), every field of them.  Next to the floor the linear solve and the floor take
+    turns, and the sweeps would never settle; such cells carry no appreciable mass,
+    momentum, energy or orientation (docs/numerics.md, "Time stepping"), and the
+    exact-mass step keeps the hold-up."""
+    change = np.abs(q1 - q0)
+    change[:, near_vacuum(q0[NU], settings) | near_vacuum(q1[NU], settings)] = 0.0
     return change
 
 
