@@ -78,3 +78,28 @@ def test_the_steady_residual_leaves_out_near_vacuum_cells():
     every_cell = dataclasses.replace(engine.sweep_settings, nu_vacuum=0.0, nu_floor=0.0)
     engine.sweep_settings = every_cell
     assert engine.steady_rate(kicked, *args) > 10.0 * engine.steady_rate(q, *args)
+
+
+def test_the_mass_flux_is_continuous_where_v_y_changes_sign():
+    """At the free surface, where nu falls steeply from cell to cell, v_y changing
+    sign must change the mass flux by no more than nu v_y does: the smoothing flux F,
+    which stays where v_y -> 0, takes its upwind nu from its own direction."""
+    from granular_fv.numerics.fields import NU, VY
+
+    case, sim = start_state()
+    engine, q = sim.engine, np.array(sim.model.state)
+    g = engine.geometry
+    lower, upper = g.lower_values(q[NU]), g.upper_values(q[NU])
+    ratio = np.divide(lower, upper, out=np.zeros_like(lower), where=g.interior > 0)
+    face = int(np.argmax(ratio))  # the steepest face
+    assert ratio[face] > 1.5
+    index = np.arange(g.n, dtype=float)
+    cells = [int(g.lower_values(index)[face]), int(g.upper_values(index)[face])]
+    fluxes, eps = [], 1e-12  # m/s
+    for sign in (1.0, -1.0):
+        kicked = q.copy()
+        kicked[VY, cells] = sign * eps
+        fluxes.append(engine.assemble(kicked, 0.0).mass_flux)
+    # nu_up v_y moves by at most 2 eps nu on each face the two cells touch
+    bound = 2.0 * eps * engine.material.density * q[NU].max()
+    assert np.max(np.abs(fluxes[0] - fluxes[1])) <= bound

@@ -11,7 +11,8 @@ pressure smoothing d F/dy   Diffusion (nu, nu), (nu, T); Convection     nu, T, G
 
 F = -D [dp/dy|compact - mean of the cell gradients G] is the Rhie & Chow (1983)
 pressure smoothing, D = xi d / (rho_p c) with the sound-speed-like
-c = (T d pf/d nu)^(1/2) (docs/numerics.md, "Pressure smoothing").  No mass
+c = (T d pf/d nu)^(1/2) (docs/numerics.md, "Pressure smoothing"); with the upwind mass
+flux, D carries nu_s/nu_f, nu_s the nu of the cell F comes from.  No mass
 crosses a wall (v_y = 0 and F = 0 there).  The mass flux ``rho_p (nu v_y + F)``
 is what carries momentum and energy, so the mass law stores it on the iterate.
 """
@@ -58,10 +59,20 @@ def add_mass(engine, system, it) -> None:
     # cell gradients G], with G an unknown of its own so that all of F is implicit
     sound_f = np.sqrt(g.face_average(temp * dpf))
     d_smooth = engine.sweep_settings.smoothing * g.distance / (rho * sound_f) * interior
-    if upwind:  # the smoothing corrects the face velocity: carry it with the upwind nu
-        d_smooth = d_smooth * nu_up / np.where(interior > 0, nu_f, 1.0)
+    drive = g.face_difference(p) - g.face_average(q0[DPDY])
+    if upwind:
+        # the smoothing corrects the face velocity: carry it with the nu of the cell it
+        # comes from, upwind in its own direction (not v_y's), so that F stays continuous
+        # where it changes sign; Newton in the ratio nu_s/nu_f = 2 nu_s/(nu_L + nu_U)
+        mean_f = np.where(interior > 0, nu_f, 1.0)
+        rising = np.where(drive < 0.0, 1.0, 0.0)  # F > 0: from the cell below
+        nu_s = np.where(drive < 0.0, g.lower_values(nu), g.upper_values(nu)) * interior
+        slope = -d_smooth * drive / (2.0 * mean_f * mean_f)
+        system.pair_flux_coupling(NU, NU, slope * (2.0 * rising * mean_f - nu_s),
+                                  slope * (2.0 * (1.0 - rising) * mean_f - nu_s), q0)
+        d_smooth = d_smooth * nu_s / mean_f
         nu_f = nu_up
-    smooth_flux = -d_smooth * (g.face_difference(p) - g.face_average(q0[DPDY]))
+    smooth_flux = -d_smooth * drive
     system.diffusion[NU, NU] += d_smooth * p_nu_f
     system.diffusion[NU, TEMP] += d_smooth * c_temp_f
     system.convection[NU, DPDY] += d_smooth
