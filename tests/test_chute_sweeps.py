@@ -9,6 +9,7 @@ first step of the case converges within its sweeps (its run takes it in five).
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from helpers import CASES
 
 from granular_fv import load_case
@@ -103,3 +104,27 @@ def test_the_mass_flux_is_continuous_where_v_y_changes_sign():
     # nu_up v_y moves by at most 2 eps nu on each face the two cells touch
     bound = 2.0 * eps * engine.material.density * q[NU].max()
     assert np.max(np.abs(fluxes[0] - fluxes[1])) <= bound
+
+
+@pytest.mark.parametrize("beta", [11.0, -11.0])
+def test_the_bagnold_start_slips_on_a_johnson_jackson_base(beta):
+    """The start's slip makes the base cell's Johnson-Jackson traction C(nu, T) v carry the
+    weight along the slope, rho_p g sin(beta) int nu dy, down the slope at either sign."""
+    from granular_fv.numerics.fields import NU, TEMP, VX
+    from granular_fv.physics.chute import bagnold_velocity
+    from granular_fv.physics.walls import wall_friction_coefficient
+
+    case = load_case(CASES / "chute_extended.toml", {"grid.ny": 100, "output.progress": 0.0,
+                                                     "gravity.incline_deg": beta})
+    problem = problem_for(case)
+    sim = simulation_from_case(case, quiet=True, problem=problem)
+    q, g, m = np.array(sim.model.state), sim.engine.geometry, case.material_model()
+    nu, depth, start_beta = problem.start_profile()
+    slip = q[VX] - np.sign(beta) * bagnold_velocity(g.y, depth, nu, abs(start_beta),
+                                                    case.gravity.magnitude, m)
+    weight = m.density * case.gravity.magnitude * np.sin(np.radians(beta)) * q[NU].sum() * g.dy
+    friction = wall_friction_coefficient(q[NU, 0], q[TEMP, 0],
+                                         case.boundaries.bottom.specularity, m)
+    assert np.sign(slip[0]) == np.sign(beta)
+    assert np.allclose(slip, slip[0], rtol=1e-12, atol=0.0)  # the whole layer slides
+    assert friction * slip[0] == pytest.approx(weight, rel=1e-12)

@@ -30,6 +30,7 @@ from granular_fv.physics.chute import (
     steady_band,
 )
 from granular_fv.physics.closures import pressure, pressure_factor
+from granular_fv.physics.walls import wall_friction_coefficient
 from granular_fv.problems.chute_monitor import ChuteMonitor
 from granular_fv.problems.shear_cell import ShearCellProblem, gravity_vector
 
@@ -125,7 +126,9 @@ class ChuteProblem(ShearCellProblem):
         p = rho_p T f1(nu) carries the weight above each cell,
         p = rho_p g cos(beta) int_y^H nu dy' (in the dilute region this is
         T = g cos(beta) d: a scale height of one diameter); v_x at rest or the
-        local-balance profile (no slip at the base); the given A."""
+        local-balance profile, on a Johnson-Jackson base shifted by the slip whose
+        traction C(nu, T) v_w of the base cell carries the weight along the slope (at a
+        no-slip base, none); the given A."""
         case = self.case
         d, y, dy = case.material.diameter, engine.geometry.y, engine.geometry.dy
         nu, depth, beta = self.start_profile()
@@ -139,6 +142,13 @@ class ChuteProblem(ShearCellProblem):
         m = case.material_model()
         q[TEMP] = -gravity_vector(case)[1] * above / pressure_factor(q[NU], m.restitution,
                                                                       m.nu_c)
+        base = case.boundaries.bottom
+        if case.flow.start == "bagnold" and base.type == "johnson_jackson":
+            # the base's slip: the Johnson-Jackson traction C v_w carries the weight
+            # rho_p g sin(beta) int nu dy along the slope
+            weight = m.density * gravity_vector(case)[0] * np.sum(q[NU]) * dy
+            q[VX] += weight / wall_friction_coefficient(q[NU, 0], q[TEMP, 0],
+                                                        base.specularity, m)
         return self.complete_state(q, engine)
 
     def steady_start(self, engine) -> np.ndarray:
