@@ -4,6 +4,11 @@ The start (``flow.start = "bagnold"``) sets T = g cos(beta) int_y^H nu dy' / f1(
 cell from the discrete weight above it (problems/chute.py, ``initial_profile``), so the
 script's local balance with the state's own overburden holds there to round-off; and the
 first step of the case converges within its sweeps (its run takes it in five).
+
+The free surface's rules in the sweeps (docs/chute.md, "The free surface in the sweeps"): the
+sweep test and the steady residual leave out every field of near-vacuum cells and nothing
+else; the mass flux is continuous where v_y changes sign; the start slides on its
+Johnson-Jackson base with the slip whose traction carries the weight.
 """
 
 from __future__ import annotations
