@@ -4,11 +4,17 @@ The start (``flow.start = "bagnold"``) sets T = g cos(beta) int_y^H nu dy' / f1(
 cell from the discrete weight above it (problems/chute.py, ``initial_profile``), so the
 script's local balance with the state's own overburden holds there to round-off; and the
 first step of the case converges within its sweeps (its run takes it in five).
+
+The free surface's rules in the sweeps (docs/chute.md, "The free surface in the sweeps"): the
+sweep test and the steady residual leave out every field of near-vacuum cells and nothing
+else; the mass flux is continuous where v_y changes sign; the start slides on its
+Johnson-Jackson base with the slip whose traction carries the weight.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from helpers import CASES
 
 from granular_fv import load_case
@@ -41,3 +47,89 @@ def test_the_first_step_of_the_case_passes_the_sweep_test():
     trace = trace_step(sim, 0.0, case.run.dt, case.solver.max_sweeps, sim.engine.geometry.y,
                        case.material.diameter)
     assert any(update < needed for update, needed in trace)
+
+
+def test_the_sweep_test_leaves_out_every_field_of_near_vacuum_cells_only():
+    from granular_fv.model.engine import SweepSettings
+    from granular_fv.model.sweeps import sweep_change
+    from granular_fv.numerics.fields import NF, NU
+
+    settings = SweepSettings(nu_floor=1e-12, nu_vacuum=1e-4)
+    q0 = np.ones((NF, 4))
+    q0[NU] = [0.5, 2e-4, 5e-5, 0.3]  # cell 2 is near vacuum in the first iterate
+    q1 = q0 + 1.0
+    q1[NU] = [0.6, 1e-12, 6e-5, 0.4]  # cell 1 falls to the floor in the second
+    change = sweep_change(q0, q1, settings)
+    assert np.all(change[:, [1, 2]] == 0.0)
+    assert np.allclose(change[:, [0, 3]], np.abs(q1 - q0)[:, [0, 3]])
+    assert np.all(change[:, [0, 3]] > 0.0)
+    # without a near-vacuum value (the shear cells), every cell is tested
+    assert np.array_equal(sweep_change(q0, q1, SweepSettings()), np.abs(q1 - q0))
+
+
+def test_the_steady_residual_leaves_out_near_vacuum_cells():
+    """A near-vacuum cell's momentum rows, divided by its inertia rho_p nu V, are no measure
+    of a steady layer: its v_y may take any value among vacuum neighbours."""
+    import dataclasses
+
+    from granular_fv.numerics.fields import NU, VY
+
+    case, sim = start_state()
+    engine, q = sim.engine, np.array(sim.model.state)
+    q[NU, -20:] = engine.sweep_settings.nu_floor  # an atmosphere at the floor
+    args = (0.0, sim.scales, sim.schedule.time_scale)
+    kicked = q.copy()
+    kicked[VY, -10] += 1.0  # a vacuum cell between vacuum cells
+    assert engine.steady_rate(kicked, *args) == engine.steady_rate(q, *args)
+    every_cell = dataclasses.replace(engine.sweep_settings, nu_vacuum=0.0, nu_floor=0.0)
+    engine.sweep_settings = every_cell
+    assert engine.steady_rate(kicked, *args) > 10.0 * engine.steady_rate(q, *args)
+
+
+def test_the_mass_flux_is_continuous_where_v_y_changes_sign():
+    """At the free surface, where nu falls steeply from cell to cell, v_y changing
+    sign must change the mass flux by no more than nu v_y does: the smoothing flux F,
+    which stays where v_y -> 0, takes its upwind nu from its own direction."""
+    from granular_fv.numerics.fields import NU, VY
+
+    case, sim = start_state()
+    engine, q = sim.engine, np.array(sim.model.state)
+    g = engine.geometry
+    lower, upper = g.lower_values(q[NU]), g.upper_values(q[NU])
+    ratio = np.divide(lower, upper, out=np.zeros_like(lower), where=g.interior > 0)
+    face = int(np.argmax(ratio))  # the steepest face
+    assert ratio[face] > 1.5
+    index = np.arange(g.n, dtype=float)
+    cells = [int(g.lower_values(index)[face]), int(g.upper_values(index)[face])]
+    fluxes, eps = [], 1e-12  # m/s
+    for sign in (1.0, -1.0):
+        kicked = q.copy()
+        kicked[VY, cells] = sign * eps
+        fluxes.append(engine.assemble(kicked, 0.0).mass_flux)
+    # nu_up v_y moves by at most 2 eps nu on each face the two cells touch
+    bound = 2.0 * eps * engine.material.density * q[NU].max()
+    assert np.max(np.abs(fluxes[0] - fluxes[1])) <= bound
+
+
+@pytest.mark.parametrize("beta", [11.0, -11.0])
+def test_the_bagnold_start_slips_on_a_johnson_jackson_base(beta):
+    """The start's slip makes the base cell's Johnson-Jackson traction C(nu, T) v carry the
+    weight along the slope, rho_p g sin(beta) int nu dy, down the slope at either sign."""
+    from granular_fv.numerics.fields import NU, TEMP, VX
+    from granular_fv.physics.chute import bagnold_velocity
+    from granular_fv.physics.walls import wall_friction_coefficient
+
+    case = load_case(CASES / "chute_extended.toml", {"grid.ny": 100, "output.progress": 0.0,
+                                                     "gravity.incline_deg": beta})
+    problem = problem_for(case)
+    sim = simulation_from_case(case, quiet=True, problem=problem)
+    q, g, m = np.array(sim.model.state), sim.engine.geometry, case.material_model()
+    nu, depth, start_beta = problem.start_profile()
+    slip = q[VX] - np.sign(beta) * bagnold_velocity(g.y, depth, nu, abs(start_beta),
+                                                    case.gravity.magnitude, m)
+    weight = m.density * case.gravity.magnitude * np.sin(np.radians(beta)) * q[NU].sum() * g.dy
+    friction = wall_friction_coefficient(q[NU, 0], q[TEMP, 0],
+                                         case.boundaries.bottom.specularity, m)
+    assert np.sign(slip[0]) == np.sign(beta)
+    assert np.allclose(slip, slip[0], rtol=1e-12, atol=0.0)  # the whole layer slides
+    assert friction * slip[0] == pytest.approx(weight, rel=1e-12)
