@@ -68,7 +68,7 @@ EXPECTED_KEYS = {
         "gravity": {"magnitude", "incline_deg"},
         "run": {"method", "t_end", "dt", "dt_max", "steady_tol", "max_wall_time", "max_steps"},
         "output": {"every", "progress", "exact_times"},
-        "solver": {"sweep_tol", "max_sweeps", "assembly"},
+        "solver": {"sweep_tol", "max_sweeps", "assembly", "vacuum_fields", "smoothing_upwind"},
     },
 }
 BASE = {"homogeneous_shear": HOMOGENEOUS, "shear_cell": SHEAR_CELL, "chute": CHUTE}

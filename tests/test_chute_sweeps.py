@@ -13,6 +13,8 @@ Johnson-Jackson base with the slip whose traction carries the weight.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from helpers import CASES
@@ -54,7 +56,7 @@ def test_the_sweep_test_leaves_out_every_field_of_near_vacuum_cells_only():
     from granular_fv.model.sweeps import sweep_change
     from granular_fv.numerics.fields import NF, NU
 
-    settings = SweepSettings(nu_floor=1e-12, nu_vacuum=1e-4)
+    settings = SweepSettings(nu_floor=1e-12, nu_vacuum=1e-4, vacuum_fields="all")
     q0 = np.ones((NF, 4))
     q0[NU] = [0.5, 2e-4, 5e-5, 0.3]  # cell 2 is near vacuum in the first iterate
     q1 = q0 + 1.0
@@ -63,15 +65,18 @@ def test_the_sweep_test_leaves_out_every_field_of_near_vacuum_cells_only():
     assert np.all(change[:, [1, 2]] == 0.0)
     assert np.allclose(change[:, [0, 3]], np.abs(q1 - q0)[:, [0, 3]])
     assert np.all(change[:, [0, 3]] > 0.0)
+    # vacuum_fields = "nu" (the default): only their nu is left out
+    only_nu = sweep_change(q0, q1, dataclasses.replace(settings, vacuum_fields="nu"))
+    assert np.all(only_nu[NU, [1, 2]] == 0.0)
+    assert np.array_equal(np.delete(only_nu, NU, axis=0), np.delete(np.abs(q1 - q0), NU, axis=0))
     # without a near-vacuum value (the shear cells), every cell is tested
     assert np.array_equal(sweep_change(q0, q1, SweepSettings()), np.abs(q1 - q0))
 
 
 def test_the_steady_residual_leaves_out_near_vacuum_cells():
     """A near-vacuum cell's momentum rows, divided by its inertia rho_p nu V, are no measure
-    of a steady layer: its v_y may take any value among vacuum neighbours."""
-    import dataclasses
-
+    of a steady layer: its v_y may take any value among vacuum neighbours (the case's
+    solver.vacuum_fields = "all")."""
     from granular_fv.numerics.fields import NU, VY
 
     case, sim = start_state()
@@ -81,7 +86,8 @@ def test_the_steady_residual_leaves_out_near_vacuum_cells():
     kicked = q.copy()
     kicked[VY, -10] += 1.0  # a vacuum cell between vacuum cells
     assert engine.steady_rate(kicked, *args) == engine.steady_rate(q, *args)
-    every_cell = dataclasses.replace(engine.sweep_settings, nu_vacuum=0.0, nu_floor=0.0)
+    assert engine.sweep_settings.vacuum_fields == "all"
+    every_cell = dataclasses.replace(engine.sweep_settings, vacuum_fields="nu")
     engine.sweep_settings = every_cell
     assert engine.steady_rate(kicked, *args) > 10.0 * engine.steady_rate(q, *args)
 
@@ -112,9 +118,10 @@ def test_the_mass_flux_is_continuous_where_v_y_changes_sign():
 
 
 @pytest.mark.parametrize("beta", [11.0, -11.0])
-def test_the_bagnold_start_slips_on_a_johnson_jackson_base(beta):
-    """The start's slip makes the base cell's Johnson-Jackson traction C(nu, T) v carry the
-    weight along the slope, rho_p g sin(beta) int nu dy, down the slope at either sign."""
+def test_the_sliding_start_slips_on_a_johnson_jackson_base(beta):
+    """flow.start = "sliding" (the extended case's): the start's slip makes the base cell's
+    Johnson-Jackson traction C(nu, T) v carry the weight along the slope,
+    rho_p g sin(beta) int nu dy, down the slope at either sign; "bagnold" has no slip."""
     from granular_fv.numerics.fields import NU, TEMP, VX
     from granular_fv.physics.chute import bagnold_velocity
     from granular_fv.physics.walls import wall_friction_coefficient
@@ -133,3 +140,6 @@ def test_the_bagnold_start_slips_on_a_johnson_jackson_base(beta):
     assert np.sign(slip[0]) == np.sign(beta)
     assert np.allclose(slip, slip[0], rtol=1e-12, atol=0.0)  # the whole layer slides
     assert friction * slip[0] == pytest.approx(weight, rel=1e-12)
+    still = simulation_from_case(case.replace({"flow.start": "bagnold"}), quiet=True)
+    # (q - slip: the subtraction rounds)
+    assert np.allclose(np.array(still.model.state)[VX], q[VX] - slip[0], rtol=1e-15, atol=1e-16)

@@ -71,7 +71,8 @@ KIND_KEYS: dict[str, dict] = {
     "shear_cell": {
         "case": ALL, "material": ALL, "orientation": ALL, "temperature": ALL,
         "flow": all_but("shear_rate", "layer_depth", "start"), "grid": ALL, "boundaries": ALL,
-        "gravity": ALL, "run": ALL, "output": ALL, "solver": ALL,
+        "gravity": ALL, "run": ALL, "output": ALL,
+        "solver": all_but("vacuum_fields", "smoothing_upwind"),
     },
     "chute": {
         "case": ALL, "material": ALL, "orientation": ALL,
@@ -204,9 +205,11 @@ class FlowSection:
                                                  "perturbation, along x and along y")
     seed: int = key(1, low=0, high=2**31 - 1, doc="2D: seed of the perturbation's random "
                                                   "amplitudes and phases")
-    start: str = key("bagnold", choices=("bagnold", "rest"),
+    start: str = key("bagnold", choices=("bagnold", "sliding", "rest"),
                      doc="chute: start from the local-balance (Bagnold) profile at the core "
-                         "volume fraction of the slope, or from rest")
+                         "volume fraction of the slope, the same sliding on a "
+                         "Johnson-Jackson base with the slip whose traction carries the "
+                         "weight along the slope, or from rest")
     layer_depth: float = key(30.0, low=0.0, low_open=True, high=1e9, unit="d",
                              doc="chute: depth of the layer at rest, in particle diameters; "
                                  "its hold-up is rho_p nu layer_depth d (at most 1e9 d: "
@@ -331,6 +334,15 @@ class SolverSection:
     assembly: str = key("block", choices=("block", "terms"),
                         doc="matrix assembly: one block-assembled FiPy term (fast) or FiPy's "
                             "generic terms (the reference; same matrix, slower)")
+    vacuum_fields: str = key("nu", choices=("nu", "all"),
+                             doc="chute: what the sweep test leaves out in near-vacuum cells "
+                                 "(nu <= 1e-4): their nu, or every field of them (then the "
+                                 "steady test leaves them out too)")
+    smoothing_upwind: str = key("velocity", choices=("velocity", "flux"),
+                                doc="chute: the upwind nu that carries the pressure "
+                                    "smoothing: from the cell v_y comes from, or from the "
+                                    "cell the smoothing flux comes from (continuous where "
+                                    "it changes sign)")
 
 
 #: The sections of a validated case, in order; "boundaries" holds one

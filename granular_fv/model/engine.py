@@ -89,6 +89,8 @@ class SweepSettings:
     upwind_mass: bool = False  # upwind nu in the advective mass flux (dilute regions)
     nu_floor: float = 0.0  # iterates' nu is held >= this (0: off; the vacuum of a chute)
     nu_vacuum: float = 0.0  # the sweep test ignores nu in cells below this (near-vacuum)
+    vacuum_fields: str = "nu"  # "nu": only their nu; "all": every field, and the steady test
+    smoothing_upwind: str = "velocity"  # upwind nu of the smoothing: by v_y, or by its "flux"
 
 
 class Engine:
@@ -307,7 +309,7 @@ class Engine:
         matrix, rhs, inertia = self.steady_system(q, t) if system is None else system
         residual = (matrix @ np.ravel(q) - rhs).reshape(NF, self.geometry.n)
         rows = np.all(inertia > 0.0, axis=1)
-        cells = ~sweeps.near_vacuum(np.asarray(q)[NU], self.sweep_settings)
+        cells = ~sweeps.vacuum_out_of_tests(np.asarray(q)[NU], self.sweep_settings)
         rate = np.abs(residual[rows][:, cells] / inertia[rows][:, cells]) * time_scale
         return float(np.max(rate / scales[rows, None], initial=0.0))
 

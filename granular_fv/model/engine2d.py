@@ -140,7 +140,7 @@ class Engine2D:
         r = self.residual(q, q, t, None)
         inertia = self.transient
         rows = np.all(inertia > 0.0, axis=1)
-        cells = ~sweeps.near_vacuum(np.asarray(q)[NU], self.sweep_settings)
+        cells = ~sweeps.vacuum_out_of_tests(np.asarray(q)[NU], self.sweep_settings)
         rate = np.abs(r[rows][:, cells] / inertia[rows][:, cells]) * time_scale
         return float(np.max(rate / scales[rows, None], initial=0.0))
 

@@ -12,7 +12,8 @@ pressure smoothing d F/dy   Diffusion (nu, nu), (nu, T); Convection     nu, T, G
 F = -D [dp/dy|compact - mean of the cell gradients G] is the Rhie & Chow (1983)
 pressure smoothing, D = xi d / (rho_p c) with the sound-speed-like
 c = (T d pf/d nu)^(1/2) (docs/numerics.md, "Pressure smoothing"); with the upwind mass
-flux, D carries nu_s/nu_f, nu_s the nu of the cell F comes from.  No mass
+flux, D carries nu_s/nu_f, nu_s the upwind nu of v_y (``solver.smoothing_upwind =
+"velocity"``) or the nu of the cell F comes from ("flux").  No mass
 crosses a wall (v_y = 0 and F = 0 there).  The mass flux ``rho_p (nu v_y + F)``
 is what carries momentum and energy, so the mass law stores it on the iterate.
 """
@@ -59,7 +60,11 @@ def add_mass(engine, system, it) -> None:
     sound_f = np.sqrt(g.face_average(temp * dpf))
     d_smooth = engine.sweep_settings.smoothing * g.distance / (rho * sound_f) * interior
     drive = g.face_difference(p) - g.face_average(q0[DPDY])
-    if upwind:
+    if upwind and engine.sweep_settings.smoothing_upwind == "velocity":
+        # the smoothing corrects the face velocity: carry it with the upwind nu of v_y
+        d_smooth = d_smooth * nu_up / np.where(interior > 0, nu_f, 1.0)
+        nu_f = nu_up
+    elif upwind:  # "flux"
         # the smoothing corrects the face velocity: carry it with the nu of the cell it
         # comes from, upwind in its own direction (not v_y's), so that F stays continuous
         # where it changes sign; Newton in the ratio nu_s/nu_f = 2 nu_s/(nu_L + nu_U)

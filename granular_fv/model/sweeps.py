@@ -42,14 +42,26 @@ def near_vacuum(nu: np.ndarray, settings) -> np.ndarray:
     return nu <= vacuum if vacuum > 0.0 else np.zeros(np.shape(nu), bool)
 
 
+def vacuum_out_of_tests(nu: np.ndarray, settings) -> np.ndarray:
+    """The near-vacuum cells the steady test leaves out: all of them with
+    ``vacuum_fields = "all"``, none with "nu" (whose sweep test leaves out only their nu)."""
+    if settings.vacuum_fields == "all":
+        return near_vacuum(nu, settings)
+    return np.zeros(np.shape(nu), bool)
+
+
 def sweep_change(q0: np.ndarray, q1: np.ndarray, settings) -> np.ndarray:
     """|q1 - q0| of a sweep, without the near-vacuum cells (:func:`near_vacuum` in either
-    iterate), every field of them.  Next to the floor the linear solve and the floor take
-    turns, and the sweeps would never settle; such cells carry no appreciable mass,
-    momentum, energy or orientation (docs/numerics.md, "Time stepping"), and the
-    exact-mass step keeps the hold-up."""
+    iterate): their nu (``vacuum_fields = "nu"``) or every field of them ("all").  Next to
+    the floor the linear solve and the floor take turns, and the sweeps would never
+    settle; such cells carry no appreciable mass, momentum, energy or orientation
+    (docs/numerics.md, "Time stepping"), and the exact-mass step keeps the hold-up."""
     change = np.abs(q1 - q0)
-    change[:, near_vacuum(q0[NU], settings) | near_vacuum(q1[NU], settings)] = 0.0
+    vacuum = near_vacuum(q0[NU], settings) | near_vacuum(q1[NU], settings)
+    if settings.vacuum_fields == "all":
+        change[:, vacuum] = 0.0
+    else:
+        change[NU, vacuum] = 0.0
     return change
 
 

@@ -100,12 +100,12 @@ class ChuteProblem(ShearCellProblem):
 
     def start_profile(self) -> tuple[float, float, float]:
         """(nu, depth [m], beta [deg]) of the initial layer: at rest, flow.nu over
-        flow.layer_depth; "bagnold", the core nu of the local balance at |beta| (at the
-        nearest angle inside the band, BAND_MARGIN from its edge, when |beta| is outside
-        it; with the correlation length, the stable dense root), over the depth that holds
-        the same mass, with the sign of beta (the profile of a chute at -beta is that at
+        flow.layer_depth; "bagnold" and "sliding", the core nu of the local balance at
+        |beta| (at the nearest angle inside the band, BAND_MARGIN from its edge, when |beta|
+        is outside it; with the correlation length, the stable dense root), over the depth
+        that holds the same mass, with the sign of beta (the profile of a chute at -beta is that at
         +beta, mirrored).  Elastic grains (e = 1) have no local balance: the validation
-        refuses "bagnold" for them."""
+        refuses "bagnold" and "sliding" for them."""
         case = self.case
         nu, beta = case.flow.nu, case.gravity.incline_deg
         if case.flow.start == "rest":
@@ -126,15 +126,15 @@ class ChuteProblem(ShearCellProblem):
         p = rho_p T f1(nu) carries the weight above each cell,
         p = rho_p g cos(beta) int_y^H nu dy' (in the dilute region this is
         T = g cos(beta) d: a scale height of one diameter); v_x at rest or the
-        local-balance profile, on a Johnson-Jackson base shifted by the slip whose
-        traction C(nu, T) v_w of the base cell carries the weight along the slope (at a
-        no-slip base, none); the given A."""
+        local-balance profile; "sliding": on a Johnson-Jackson base shifted by the slip
+        whose traction C(nu, T) v_w of the base cell carries the weight along the slope (at
+        a no-slip base, none); the given A."""
         case = self.case
         d, y, dy = case.material.diameter, engine.geometry.y, engine.geometry.dy
         nu, depth, beta = self.start_profile()
         q = np.zeros((len(ENGINE_FIELDS), len(y)))
         q[NU] = nu / (1.0 + np.exp(np.minimum((y - depth) / (SURFACE_WIDTH_D * d), 700.0)))
-        if case.flow.start == "bagnold":  # down the slope: along -x for beta < 0
+        if case.flow.start != "rest":  # "bagnold", "sliding": down the slope (-x for beta < 0)
             q[VX] = self.downhill * bagnold_velocity(y, depth, nu, abs(beta),
                                                      case.gravity.magnitude,
                                                      case.material_model())
@@ -143,7 +143,7 @@ class ChuteProblem(ShearCellProblem):
         q[TEMP] = -gravity_vector(case)[1] * above / pressure_factor(q[NU], m.restitution,
                                                                       m.nu_c)
         base = case.boundaries.bottom
-        if case.flow.start == "bagnold" and base.type == "johnson_jackson":
+        if case.flow.start == "sliding" and base.type == "johnson_jackson":
             # the base's slip: the Johnson-Jackson traction C v_w carries the weight
             # rho_p g sin(beta) int nu dy along the slope
             weight = m.density * gravity_vector(case)[0] * np.sum(q[NU]) * dy

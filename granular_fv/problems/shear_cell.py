@@ -78,7 +78,9 @@ class ShearCellProblem(Problem):
         """The nonlinear sweep control of the case's [solver]."""
         case = self.case
         return SweepSettings(case.solver.sweep_tol, case.solver.max_sweeps,
-                             assembly=case.solver.assembly)
+                             assembly=case.solver.assembly,
+                             vacuum_fields=case.solver.vacuum_fields,
+                             smoothing_upwind=case.solver.smoothing_upwind)
 
     def engine(self) -> Engine:
         case = self.case

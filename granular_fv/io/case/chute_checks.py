@@ -46,11 +46,11 @@ def check_free_surface(c, name_of) -> None:
         raise CaseError(f"{src}: key gravity.incline_deg = {show(beta)}: on a vertical base "
                         f"no weight presses the layer onto it (g cos(beta) = 0) and it falls "
                         f"freely; a chute must be in (-90, 90) deg")
-    if c.flow.start == "bagnold" and c.material.restitution == 1.0:
+    if c.flow.start != "rest" and c.material.restitution == 1.0:
         raise CaseError(f"{src}: key material.restitution = 1.0: elastic grains dissipate "
-                        f"nothing, so the local (Bagnold) balance of flow.start = \"bagnold\" "
-                        f"does not exist; give material.restitution in (0, 1) or flow.start = "
-                        f"\"rest\"")
+                        f"nothing, so the local (Bagnold) balance of flow.start = "
+                        f"\"{c.flow.start}\" does not exist; give material.restitution in "
+                        f"(0, 1) or flow.start = \"rest\"")
     depth = c.flow.layer_depth * c.material.diameter
     highest = schema.GridSection.__dataclass_fields__["height"].metadata["high"]
     if 1.2 * depth > highest:
