@@ -59,7 +59,22 @@ def machine() -> dict:
             "granular_fv": granular_fv.__version__,
             "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
             "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
-            "load_average": list(os.getloadavg())}
+            "load_average": list(os.getloadavg()),
+            "speed_probe_s": speed_probe()}
+
+
+def speed_probe() -> float:
+    """Seconds for a fixed pure-Python loop (10^6 additions, best of 3): the speed the
+    machine runs at, which on this shared virtual machine varies by up to 2x from hour to
+    hour at the same load (0.05-0.09 s on the idle machine)."""
+    best = float("inf")
+    for _ in range(3):
+        start = time.perf_counter()
+        total = 0
+        for i in range(10**6):
+            total += i
+        best = min(best, time.perf_counter() - start)
+    return best
 
 
 def write_results(path: Path, result: dict) -> None:

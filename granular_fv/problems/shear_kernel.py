@@ -153,7 +153,8 @@ class ShearConstants:
             "sphere": all(self.closure.is_sphere(r_g) for r_g, _, _ in groups),
             "extended": bool(self.length_ratio > 0.0) if single
             else bool(np.any(self.length_ratio)),
-            "kicked": bool(np.any(self.kick_quadrature) or np.any(self.kick_additive)),
+            "kicked": (self.kick_quadrature > 0.0 or self.kick_additive > 0.0) if single
+            else bool(np.any(self.kick_quadrature) or np.any(self.kick_additive)),
             # M = M_0 + phi M_1 (SHEAR_MATRIX)
             "shear_matrix": tuple(tuple((j, m_0 + self.phi * m_1) for j, (m_0, m_1) in row)
                                   for row in SHEAR_MATRIX)}
