@@ -64,17 +64,19 @@ def machine() -> dict:
 
 
 def speed_probe() -> float:
-    """Seconds for a fixed pure-Python loop (10^6 additions, best of 3): the speed the
-    machine runs at, which on this shared virtual machine varies by up to 2x from hour to
-    hour at the same load (0.05-0.09 s on the idle machine)."""
-    best = float("inf")
-    for _ in range(3):
+    """Seconds for a fixed pure-Python loop (10^6 additions, the median of 5): the speed the
+    machine runs at, which on this shared virtual machine varies by 2-3x from hour to hour
+    at the same load (0.09 s at full speed, 0.15-0.3 s in its slow hours)."""
+    import statistics
+
+    runs = []
+    for _ in range(5):
         start = time.perf_counter()
         total = 0
         for i in range(10**6):
             total += i
-        best = min(best, time.perf_counter() - start)
-    return best
+        runs.append(time.perf_counter() - start)
+    return statistics.median(runs)
 
 
 def write_results(path: Path, result: dict) -> None:
