@@ -64,19 +64,15 @@ def machine() -> dict:
 
 
 def speed_probe() -> float:
-    """Seconds for a fixed pure-Python loop (10^6 additions, the median of 5): the speed the
-    machine runs at, which on this shared virtual machine varies by 2-3x from hour to hour
-    at the same load (0.09 s at full speed, 0.15-0.3 s in its slow hours)."""
-    import statistics
-
-    runs = []
-    for _ in range(5):
-        start = time.perf_counter()
-        total = 0
-        for i in range(10**6):
-            total += i
-        runs.append(time.perf_counter() - start)
-    return statistics.median(runs)
+    """Seconds for a fixed pure-Python loop of 10^7 additions, about as long as a 1D run: the
+    speed the machine sustains, which on this shared virtual machine varies by 2-3x from
+    hour to hour at the same load (0.88 s at full speed, 1.5-2.6 s in its slow hours; short
+    bursts stay fast, so a shorter probe would not see it)."""
+    start = time.perf_counter()
+    total = 0
+    for i in range(10**7):
+        total += i
+    return time.perf_counter() - start
 
 
 def write_results(path: Path, result: dict) -> None:
