@@ -256,6 +256,11 @@ def test_core_diagnostics_of_a_bagnold_profile():
     shifted = chute.core_diagnostics(y, nu_profile * (1 + 0.02 * (y < 0.02)), vx, temp, depth,
                                      beta, g, SPHERES)
     assert shifted["core_nu_spread"] > 0.009
+    # a level base: no Bagnold shear rate, so no relative departure from it (not an error)
+    level = chute.core_diagnostics(y, nu_profile, 0.0 * vx, temp / np.cos(np.radians(beta)),
+                                   depth, 0.0, g, SPHERES)
+    assert np.isnan(level["core_shear_rate_deviation"])
+    assert level["core_temperature_deviation"] < 1e-12
 
 
 @pytest.mark.slow

@@ -143,7 +143,8 @@ def core_diagnostics(y, nu, vx, temp, depth: float, beta_deg: float, gravity: fl
     ``core_temperature_deviation`` and ``core_shear_rate_deviation``: the largest relative
     departures of T and dv_x/dy (central differences) from the Bagnold profiles at core_nu,
     T_B = core_nu g cos(beta) (h - y)/f1 and gamma_B = core_nu g sin(beta) (h - y)/(d f2 T^(1/2)).
-    All NaN when the core is empty (h < 2 CORE_MARGIN_D d).
+    All NaN when the core is empty (h < 2 CORE_MARGIN_D d); the shear rate's departure is NaN
+    on a level base (beta = 0), where gamma_B = 0.
     """
     y, nu, vx, temp = (np.asarray(v, dtype=float) for v in (y, nu, vx, temp))
     margin = CORE_MARGIN_D * m.diameter
@@ -160,7 +161,10 @@ def core_diagnostics(y, nu, vx, temp, depth: float, beta_deg: float, gravity: fl
     rate_bagnold = core_nu * gravity * np.sin(beta) * below / (m.diameter * f2
                                                                * np.sqrt(temp[core]))
     rate = np.gradient(vx, y)[core]
+    # on a level base (beta = 0) the Bagnold shear rate is zero: no relative departure
+    rate_deviation = (float(np.max(np.abs(rate / rate_bagnold - 1.0))) if np.sin(beta) != 0.0
+                      else float("nan"))
     return {"core_nu": core_nu,
             "core_nu_spread": float(np.max(np.abs(nu[core] / core_nu - 1.0))),
             "core_temperature_deviation": float(np.max(np.abs(temp[core] / temp_bagnold - 1.0))),
-            "core_shear_rate_deviation": float(np.max(np.abs(rate / rate_bagnold - 1.0)))}
+            "core_shear_rate_deviation": rate_deviation}
