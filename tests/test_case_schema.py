@@ -35,7 +35,7 @@ EXPECTED_KEYS = {
         "temperature": {"mode", "tstar", "initial_tstar", "dissipation", "correlation_length"},
         "flow": {"shear_rate", "nu"},
         "run": {"method", "t_end", "steady_tol", "max_wall_time", "max_steps"},
-        "output": {"every", "progress"},
+        "output": {"every", "progress", "flush_interval"},
     },
     "shear_cell": {
         "case": {"kind", "title"},
@@ -51,7 +51,7 @@ EXPECTED_KEYS = {
                        "wall_restitution", "orientation", "wall_orientation"},
         "gravity": {"magnitude", "incline_deg"},
         "run": {"method", "t_end", "dt", "dt_max", "steady_tol", "max_wall_time", "max_steps"},
-        "output": {"every", "progress", "exact_times"},
+        "output": {"every", "progress", "exact_times", "flush_interval"},
         "solver": {"sweep_tol", "max_sweeps", "assembly"},
     },
     "chute": {
@@ -67,7 +67,7 @@ EXPECTED_KEYS = {
                        "wall_restitution", "orientation", "wall_orientation"},
         "gravity": {"magnitude", "incline_deg"},
         "run": {"method", "t_end", "dt", "dt_max", "steady_tol", "max_wall_time", "max_steps"},
-        "output": {"every", "progress", "exact_times"},
+        "output": {"every", "progress", "exact_times", "flush_interval"},
         "solver": {"sweep_tol", "max_sweeps", "assembly", "vacuum_fields", "smoothing_upwind"},
     },
 }
@@ -362,7 +362,7 @@ OLD_SHEAR_CELL = {
     "gravity": {"magnitude": 0.0, "incline_deg": 0.0},
     "run": {"method": "transient", "t_end": 1000.0, "dt": 0.0001, "dt_max": 100.0,
             "steady_tol": 1e-10, "max_wall_time": 3600.0, "max_steps": 100000},
-    "output": {"every": 0.5, "progress": 2.0, "exact_times": False},
+    "output": {"every": 0.5, "progress": 2.0, "exact_times": False, "flush_interval": 1.0},
     "solver": {"sweep_tol": 1e-06, "max_sweeps": 12, "assembly": "block"},
 }
 

@@ -50,7 +50,8 @@ CELL = CASES / "shear_cell.toml"
 #: The killed runs: 10 cells to t = 0.2 s, 43 steps, a snapshot and a progress line after
 #: every step (about 1.5 s of wall time, half of it starting Python and FiPy).
 CELL_SET = {"grid.ny": 10, "run.steady_tol": 0, "run.t_end": 0.2, "run.dt_max": 0.005,
-            "output.every": 1e-4, "output.progress": 1e-6}
+            "output.every": 1e-4, "output.progress": 1e-6,
+            "output.flush_interval": 0.0}  # each snapshot on disk before its progress line
 #: The killed studies: 8 short shear cells (about 0.3 s each) on 2 workers.
 STUDY_SET = ('"grid.ny" = 10\n"run.t_end" = 0.02\n"run.dt_max" = 0.005\n'
              '"output.every" = 0.01\n"run.steady_tol" = 0.0\n')

@@ -403,6 +403,29 @@ def uniform_fields(value):
     return {s.name: np.float64(value) for s in STATE_FIELDS}
 
 
+def test_a_pending_snapshot_is_flushed_after_the_interval_without_a_next_one(tmp_path,
+                                                                             monkeypatch):
+    """The time loop's check after every step (flush_due) flushes a snapshot that waits
+    when the interval has passed, though no later snapshot comes to carry it."""
+    import granular_fv.io.snapshots as snapshots
+
+    clock = FakeClock()
+    monkeypatch.setattr(snapshots, "_time", clock)
+    with SnapshotWriter(tmp_path / "due.h5", load_case(HS).to_json(), {},
+                        fields=STATE_FIELDS, flush_interval=1.0) as w:
+        w.write(0.0, 0, 0.1, uniform_fields(0))
+        w.write(0.1, 1, 0.1, uniform_fields(1))
+        assert (w.stored, w.count) == (1, 2)  # the second waits
+        clock.now += 0.9
+        w.flush_due()
+        assert w.stored == 1  # not yet due
+        clock.now += 0.2
+        w.flush_due()
+        assert w.stored == 2
+        w.flush_due()  # nothing pending: nothing to do
+        assert w.stored == 2
+
+
 def test_snapshots_are_flushed_within_the_flush_interval(tmp_path, monkeypatch):
     """The first snapshot reaches the file at once; later ones when the last flush is
     ``flush_interval`` old (those written sooner go with that one, in order); the rest on

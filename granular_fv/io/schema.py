@@ -66,7 +66,7 @@ KIND_KEYS: dict[str, dict] = {
         "temperature": all_but("density_gradient_flux"),
         "flow": only("shear_rate", "nu"),
         "run": only("method", "t_end", "steady_tol", "max_wall_time", "max_steps"),
-        "output": only("every", "progress"),
+        "output": only("every", "progress", "flush_interval"),
     },
     "shear_cell": {
         "case": ALL, "material": ALL, "orientation": ALL, "temperature": ALL,
@@ -321,6 +321,10 @@ class OutputSection:
                            "snapshots)")
     progress: float = key(2.0, low=0.0, unit="s", doc="wall time between progress lines (0: off)")
     exact_times: bool = key(False, doc="shorten steps to land on output times")
+    flush_interval: float = key(1.0, low=0.0, high=3600.0, unit="s",
+                                doc="wall time a written snapshot may wait before it is "
+                                    "flushed to disk with the next (0: each at once); a "
+                                    "killed run loses at most this and one step")
 
 
 @dataclass(frozen=True)

@@ -14,9 +14,10 @@ A 2D file has the XDMF companion ``OUT.xmf`` beside it (:mod:`granular_fv.io.xdm
 
 Files are written in HDF5 single-writer/multiple-reader (SWMR) mode.  The
 first snapshot is flushed at once, and every later one at most
-:data:`FLUSH_INTERVAL` seconds of wall time after it was written (snapshots that
-come faster are appended together, in one flush); closing the writer flushes the
-rest.  Another process can read a file while the run writes it, and a run killed
+:data:`FLUSH_INTERVAL` seconds of wall time (``output.flush_interval``) and one time step
+after it was written (snapshots that come faster are appended together, in one flush;
+the time loop checks after every step, :meth:`SnapshotWriter.flush_due`); closing the
+writer flushes the rest.  Another process can read a file while the run writes it, and a run killed
 at any moment leaves a file that is readable up to its last flushed snapshot.
 The time axis is extended last, so a reader never sees a time whose fields are
 not yet written.
@@ -143,6 +144,13 @@ class SnapshotWriter:
             np.array(values[group][name], dtype=float) if group else row[name]
             for group, name, _ in self._datasets()))
         if not self.stored or _time.perf_counter() - self._flushed_at >= self.flush_interval:
+            self.flush()
+
+    def flush_due(self) -> None:
+        """Flush the snapshots written since the last flush if that is ``flush_interval``
+        old: the time loop calls it after every step, so that no snapshot waits for the next
+        one longer than the interval and a step."""
+        if self._pending and _time.perf_counter() - self._flushed_at >= self.flush_interval:
             self.flush()
 
     def flush(self) -> None:

@@ -137,7 +137,8 @@ def _run_locked(case: Case, path: Path, lock: FileLock, restart: bool, quiet: bo
                          f"time loop to continue; pass --overwrite instead of --restart")
     if direct is not None:
         with SnapshotWriter(path, case.to_json(), problem.grid, walls=problem.wall_fields,
-                            extra_attrs=problem.file_attrs, lock=lock) as w:
+                            extra_attrs=problem.file_attrs, lock=lock,
+                            flush_interval=case.output.flush_interval) as w:
             final = field_means(direct)
             w.write(0.0, 0, 0.0, direct)
             w.finish("steady_solve", "", final)
@@ -163,10 +164,12 @@ def _run_locked(case: Case, path: Path, lock: FileLock, restart: bool, quiet: bo
                      f"(the last snapshot is at t = {sim.time:.6g} s)")
             return RunResult(path, "end_time", sim.time, sim.step, problem.final_scalars(sim))
         writer = SnapshotWriter(path, None, problem.grid, append=True,
-                                walls=problem.wall_fields, lock=lock)
+                                walls=problem.wall_fields, lock=lock,
+                                flush_interval=case.output.flush_interval)
     else:
         writer = SnapshotWriter(path, case.to_json(), problem.grid, walls=problem.wall_fields,
-                                extra_attrs=problem.file_attrs, lock=lock)
+                                extra_attrs=problem.file_attrs, lock=lock,
+                                flush_interval=case.output.flush_interval)
     sim.writer = writer
     steady = problem.steady_solution(sim)  # None for a time loop (restarts are loops)
     if steady is not None:  # the 1D engine's direct steady solve: one snapshot

@@ -251,6 +251,8 @@ class Simulation:
                 self.write()
             progress.update(self.step, self.time, dt_try, residual,
                             note=f"sweeps {sweeps} rate {self.rate:.2e}", rate=self.rate)
+            if self.writer is not None:  # no snapshot waits for the next beyond the interval
+                self.writer.flush_due()
             if stop:
                 status = stop
                 break
