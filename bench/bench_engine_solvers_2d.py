@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse
 import scipy.sparse.linalg
-from common import best_of, measure_sizes, results_header
+from common import best_of, run_over_sizes
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "engine_solvers_2d.json"
@@ -166,10 +166,7 @@ def main() -> None:
     parser.add_argument("--ilu-max", type=int, default=64,
                         help="GMRES + spilu only up to this n (singular at 32 and 64; "
                              "more than 15 minutes at 128 on this machine)")
-    parser.add_argument("--results", type=Path, default=RESULTS)
-    args = parser.parse_args()
-    out = results_header("bench_engine_solvers_2d.py")
-    measure_sizes(out, args.cells, lambda n: measure(n, args), args.results)
+    run_over_sizes(parser, "bench_engine_solvers_2d.py", RESULTS, measure)
 
 
 if __name__ == "__main__":

@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse
 import scipy.sparse.linalg
-from common import best_of, measure_sizes, results_header
+from common import best_of, run_over_sizes
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "solver_designs_2d.json"
@@ -227,10 +227,7 @@ def main() -> None:
     parser.add_argument("--column-iterations", type=int, default=150)
     parser.add_argument("--baseline", type=Path, metavar="CHECKOUT",
                         help="also replay the sequence with this checkout's solver")
-    parser.add_argument("--results", type=Path, default=RESULTS)
-    args = parser.parse_args()
-    out = results_header("bench_solver_designs_2d.py")
-    measure_sizes(out, args.cells, lambda n: measure(n, args), args.results)
+    run_over_sizes(parser, "bench_solver_designs_2d.py", RESULTS, measure)
 
 
 if __name__ == "__main__":

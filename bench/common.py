@@ -197,6 +197,16 @@ def results_header(script: str) -> dict:
             "sizes": []}
 
 
+def run_over_sizes(parser, script: str, results: Path, measure) -> None:
+    """The main of a benchmark over mesh sizes: ``parser`` (with ``--cells``) gains
+    ``--results`` (default ``results``); ``measure(n, args)`` for every n of ``--cells``
+    (:func:`measure_sizes`, the header of ``script``)."""
+    parser.add_argument("--results", type=Path, default=results)
+    args = parser.parse_args()
+    out = results_header(script)
+    measure_sizes(out, args.cells, lambda n: measure(n, args), args.results)
+
+
 def measure_sizes(out: dict, cells, measure, path: Path) -> None:
     """``measure(n)`` for every n of ``cells`` into out["sizes"], the results file written
     after every size (with the load at its end), then the sizes printed."""

@@ -301,17 +301,15 @@ class Engine:
         cell's residual r (the discrete operator at q); ``-r/(m V)`` is the rate of
         change it would drive (m the transient coefficient, V the cell volume).  Returned
         is its largest scaled value, ``max |r/(m V)| time_scale / scale``, over the rows
-        with a transient term (not G, nor T in prescribed mode) and the cells that are
-        not a near vacuum (:func:`~granular_fv.model.sweeps.near_vacuum`, as in the sweep
-        test): zero exactly when q solves the steady equations, whatever the step that led
-        to it.  ``system``: the :meth:`steady_system` at q, when already assembled.
+        with a transient term (not G, nor T in prescribed mode), without near-vacuum cells
+        when ``solver.vacuum_fields = "all"`` (:func:`~granular_fv.model.sweeps.steady_rate`):
+        zero exactly when q solves the steady equations, whatever the step that led to it.
+        ``system``: the :meth:`steady_system` at q, when already assembled.
         """
         matrix, rhs, inertia = self.steady_system(q, t) if system is None else system
         residual = (matrix @ np.ravel(q) - rhs).reshape(NF, self.geometry.n)
-        rows = np.all(inertia > 0.0, axis=1)
-        cells = ~sweeps.vacuum_out_of_tests(np.asarray(q)[NU], self.sweep_settings)
-        rate = np.abs(residual[rows][:, cells] / inertia[rows][:, cells]) * time_scale
-        return float(np.max(rate / scales[rows, None], initial=0.0))
+        return sweeps.steady_rate(residual, inertia, q, self.sweep_settings, scales,
+                                  time_scale)
 
     def cell_pressure_gradient(self, q: np.ndarray) -> np.ndarray:
         """G = dp/dy at cells as the engine defines it (face means, wall cell values)."""

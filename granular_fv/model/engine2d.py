@@ -135,14 +135,10 @@ class Engine2D:
     def steady_rate(self, q: np.ndarray, t: float, scales: np.ndarray,
                     time_scale: float) -> float:
         """max |r/m| time_scale / scale over the rows with a transient term (the 1D
-        engine's measure, :meth:`Engine.steady_rate`, without the near-vacuum cells), r the
-        2D residual."""
-        r = self.residual(q, q, t, None)
-        inertia = self.transient
-        rows = np.all(inertia > 0.0, axis=1)
-        cells = ~sweeps.vacuum_out_of_tests(np.asarray(q)[NU], self.sweep_settings)
-        rate = np.abs(r[rows][:, cells] / inertia[rows][:, cells]) * time_scale
-        return float(np.max(rate / scales[rows, None], initial=0.0))
+        engine's measure, :func:`~granular_fv.model.sweeps.steady_rate`), r the 2D
+        residual."""
+        return sweeps.steady_rate(self.residual(q, q, t, None), self.transient, q,
+                                  self.sweep_settings, scales, time_scale)
 
     # -- one implicit step -----------------------------------------------------------------
 

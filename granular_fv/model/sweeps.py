@@ -50,6 +50,18 @@ def vacuum_out_of_tests(nu: np.ndarray, settings) -> np.ndarray:
     return np.zeros(np.shape(nu), bool)
 
 
+def steady_rate(residual: np.ndarray, inertia: np.ndarray, q: np.ndarray, settings,
+                scales: np.ndarray, time_scale: float) -> float:
+    """``max |r/m| time_scale / scale`` of a residual r (NF, n) and its transient
+    coefficients m (NF, n) at the state q: over the rows with a transient term (not G, nor
+    T in prescribed mode) and the cells that :func:`vacuum_out_of_tests` keeps; the
+    measure of both engines' steady test."""
+    rows = np.all(inertia > 0.0, axis=1)
+    cells = ~vacuum_out_of_tests(np.asarray(q)[NU], settings)
+    rate = np.abs(residual[rows][:, cells] / inertia[rows][:, cells]) * time_scale
+    return float(np.max(rate / scales[rows, None], initial=0.0))
+
+
 def sweep_change(q0: np.ndarray, q1: np.ndarray, settings) -> np.ndarray:
     """|q1 - q0| of a sweep, without the near-vacuum cells (:func:`near_vacuum` in either
     iterate): their nu (``vacuum_fields = "nu"``) or every field of them ("all").  Next to

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from granular_fv.physics.correlation_length import shear_rate_invariant
-from granular_fv.physics.tensors import kinematics
+from granular_fv.physics.tensors import deviator, kinematics
 
 #: The ways the shear part is added to T^(1/2).
 FORMS = ("quadrature", "additive")
@@ -74,7 +74,7 @@ def relaxation_rate_gradient_slopes(velocity_gradient, temperature, diameter, ps
     psi chi 2 D':G/gamma_dot (0 where gamma_dot = 0)."""
     g = np.asarray(directions, dtype=float)
     d_, _ = kinematics(np.asarray(velocity_gradient, dtype=float))
-    dev = d_ - np.trace(d_, axis1=-2, axis2=-1)[..., None, None] * np.eye(3) / 3.0
+    dev = deviator(d_)
     sym_g = 0.5 * (g + np.swapaxes(g, -1, -2))
     work = 2.0 * np.einsum("...ij,kij->...k", dev, sym_g)  # 2 D':G = gamma_dot dgamma_dot
     if chi == 0.0:
