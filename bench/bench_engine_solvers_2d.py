@@ -32,25 +32,15 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse
 import scipy.sparse.linalg
-from common import best_of, run_over_sizes
+from common import best_of, run_over_sizes, square_cell_model
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "engine_solvers_2d.json"
-CASE = ROOT / "cases" / "shear_cell_2d.toml"
-SIDE = 0.02
 
 
 def engine_systems(n: int, dt: float):
     """Two successive sweep systems (matrix, rhs) of the n x n cell at dt."""
-    from granular_fv import load_case
-    from granular_fv.problems import problem_for
-
-    case = load_case(CASE, overrides=[f"grid.ny={n}", f"grid.nx={n}", f"grid.length={SIDE}",
-                                      f"grid.height={SIDE}"])
-    problem = problem_for(case)
-    model = problem.model()
-    model.set_state(problem.initial_state(model))
-    scales = problem.field_scales()
+    _, model, scales = square_cell_model(n)
     e = model.engine
     g = e.geometry
     systems = []

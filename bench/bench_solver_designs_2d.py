@@ -39,25 +39,15 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse
 import scipy.sparse.linalg
-from common import best_of, run_over_sizes
+from common import best_of, run_over_sizes, square_cell_model
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "solver_designs_2d.json"
-CASE = ROOT / "cases" / "shear_cell_2d.toml"
-SIDE = 0.02
 
 
 def record_systems(n: int, dts: list[float], steps: int):
     """The sweep systems of the engine's steps: [(dt, matrix, rhs, guess)]."""
-    from granular_fv import load_case
-    from granular_fv.problems import problem_for
-
-    case = load_case(CASE, overrides=[f"grid.ny={n}", f"grid.nx={n}", f"grid.length={SIDE}",
-                                      f"grid.height={SIDE}"])
-    problem = problem_for(case)
-    model = problem.model()
-    model.set_state(problem.initial_state(model))
-    scales = problem.field_scales()
+    _, model, scales = square_cell_model(n)
     solver = model.engine.solver
     systems, current = [], [None]
     engine_solve = solver.solve

@@ -197,6 +197,26 @@ def results_header(script: str) -> dict:
             "sizes": []}
 
 
+#: The bundled 2D cell of the solver benchmarks, on a square box H = L of n x n cells.
+SQUARE_CASE = Path(__file__).resolve().parents[1] / "cases" / "shear_cell_2d.toml"
+SQUARE_SIDE = 0.02  # m
+
+
+def square_cell_model(n: int):
+    """(problem, model, field scales) of ``cases/shear_cell_2d.toml`` on n x n square cells
+    (H = L = SQUARE_SIDE), the model at the case's seeded start."""
+    from granular_fv import load_case
+    from granular_fv.problems import problem_for
+
+    case = load_case(SQUARE_CASE, overrides=[f"grid.ny={n}", f"grid.nx={n}",
+                                             f"grid.length={SQUARE_SIDE}",
+                                             f"grid.height={SQUARE_SIDE}"])
+    problem = problem_for(case)
+    model = problem.model()
+    model.set_state(problem.initial_state(model))
+    return problem, model, problem.field_scales()
+
+
 def run_over_sizes(parser, script: str, results: Path, measure) -> None:
     """The main of a benchmark over mesh sizes: ``parser`` (with ``--cells``) gains
     ``--results`` (default ``results``); ``measure(n, args)`` for every n of ``--cells``
