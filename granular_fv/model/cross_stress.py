@@ -27,6 +27,7 @@ import scipy.sparse
 
 from granular_fv.model.viscous import ViscousFlux
 from granular_fv.numerics.fields import A_ROWS, VELOCITY_ROWS, VX, VY
+from granular_fv.numerics.sparse_sum import layout_name
 
 #: The two momentum rows as one slice.
 VELOCITIES = slice(VX, VY + 1)
@@ -108,6 +109,7 @@ class Product:
         unique, self.slot = np.unique(keys, return_inverse=True)
         self.rows, self.cols = np.divmod(unique, b.shape[1])
         self.b = b
+        self.name = layout_name()  # the layout of its entries, for SparseSum
 
     def values(self, c):
         """The product's entries (at ``rows``, ``cols``) for face weights c."""
@@ -173,16 +175,14 @@ class CrossStress:
                 values = product.values(-k_t[i, k] * inner)
                 applied[i] += np.bincount(product.rows, weights=values * q0[col][product.cols],
                                           minlength=g.n)
-                blocks.append((fields[VELOCITY_ROWS[i]], fields[col], product.rows,
-                               product.cols, values))
+                blocks.append((fields[VELOCITY_ROWS[i]], fields[col], product, values))
         system.source[VELOCITIES] += applied - g.divergence(flux)
         return blocks
 
 
-def block_matrix(blocks, n: int, n_total: int) -> scipy.sparse.csr_matrix:
-    """The (n_total n)^2 sparse matrix of blocks (row unknown, column unknown, rows,
-    columns, values) of n cells each."""
-    rows = np.concatenate([r * n + rr for r, _, rr, _, _ in blocks])
-    cols = np.concatenate([c * n + cc for _, c, _, cc, _ in blocks])
-    values = np.concatenate([v for *_, v in blocks])
-    return scipy.sparse.csr_matrix((values, (rows, cols)), shape=(n_total * n, n_total * n))
+def sparse_parts(blocks, n: int, scale: float) -> list:
+    """The blocks of :meth:`CrossStress.add` (of n cells each), times ``scale``, as parts
+    (key, rows, columns, values) of a :class:`~granular_fv.numerics.sparse_sum.SparseSum`
+    over the unknowns (unknown u, cell P: row u n + P)."""
+    return [((row, col, product.name), row * n + product.rows, col * n + product.cols,
+             values * scale) for row, col, product, values in blocks]

@@ -36,18 +36,20 @@ import numpy as np
 
 from granular_fv.model import sweeps
 from granular_fv.model.context import GradientCoupling, reflect_gradient, reflection
-from granular_fv.model.cross_stress import CellGradient, CrossStress, block_matrix
+from granular_fv.model.cross_stress import CellGradient, CrossStress, sparse_parts
 from granular_fv.model.energy import prescribe_temperature
 from granular_fv.model.engine import Engine
 from granular_fv.model.iterate import Iterate
 from granular_fv.model.laws import assemble_laws
 from granular_fv.model.reconstruction import Reconstruction
+from granular_fv.numerics.circulant import XCirculant
 from granular_fv.numerics.fields import A_ROWS, DPDY, NF, NU, TEMP, VELOCITY_ROWS
 from granular_fv.numerics.fipy_terms import BlockFiniteVolumeTerm
 from granular_fv.numerics.geometry import ColumnGeometry
 from granular_fv.numerics.geometry2d import Geometry2D
 from granular_fv.numerics.linear_system import LinearSystem, convection_vector
 from granular_fv.numerics.sparse_solver import ReusedFactorisation, factorisation_cost
+from granular_fv.numerics.sparse_sum import SparseSum
 from granular_fv.physics import closures
 
 log = logging.getLogger(__name__)
@@ -98,13 +100,16 @@ class Engine2D:
                       BlockFiniteVolumeTerm(mesh, NF, faces=gx.mesh_faces, fields=self.x_fields,
                                             n_total=N_UNKNOWNS))
         self.cross = (CrossStress(self.material, gy), CrossStress(self.material, gx))
+        self._sum = SparseSum(N_UNKNOWNS * g.n)  # the sweep matrix from its parts
         self._grad_x = CellGradient(gx).matrix(self.x_context.reconstruction, VELOCITY_ROWS[0])
         self._grad_y = CellGradient(gy)  # d/dy at the cells, the walls' one-sided rows
         self.q = np.zeros((NF, g.n))
         self.old = self.q.copy()
         self.max_mass_correction = 0.0
         self.floor_mass = 0.0
-        self.solver = ReusedFactorisation(cost=factorisation_cost(g.n))
+        # GMRES preconditioned by the sweep matrix averaged along x, or a factorisation
+        self.solver = ReusedFactorisation(cost=factorisation_cost(g.n),
+                                          approximation=XCirculant(N_UNKNOWNS, g.ny, g.nx))
         self._last_step = None  # (start, end, dt) of the last converged step
         self._guess = None  # the start of the next linear solve, if not the iterate
 
@@ -178,16 +183,17 @@ class Engine2D:
             sys_x.diffusion[TEMP] = sys_x.convection[TEMP] = 0.0
             sys_x.source_matrix[TEMP] = sys_x.source[TEMP] = 0.0
         sys_x.transient[:] = 0.0  # the transient terms are the cells', in the y system
-        matrix, rhs = block_matrix(cross, g.n, N_UNKNOWNS) * g.volume, 0.0
+        parts, rhs = sparse_parts(cross, g.n, g.volume), 0.0
         for term, system, start in zip(self.terms, (sys_y, sys_x), (old, old[self.mirror]),
                                        strict=True):
             term.set_coefficients(system.transient, system.diffusion,
                                   convection_vector(system.convection,
                                                     system.geometry.axis, 2),
                                   system.source_matrix, system.source)
-            m, b = term.linear_system(start, dt)
-            matrix, rhs = matrix + m, rhs + b
-        matrix = matrix.tocsr()
+            *part, b = term.entries(start, dt)
+            parts.append(part)
+            rhs = rhs + b
+        matrix = self._sum(parts)
         unknowns = np.concatenate([q0, it_x.q0[DPDY][None]])
         return matrix, rhs, unknowns, sys_y.transient
 

@@ -28,6 +28,7 @@ from fipy.matrices.scipyMatrix import _ScipyMeshMatrix
 from fipy.terms.nonDiffusionTerm import _NonDiffusionTerm
 
 from granular_fv.numerics.banded_solver import BandedLUSolver
+from granular_fv.numerics.sparse_sum import layout_name
 
 
 class FullyImplicitSourceTerm(fipy.ImplicitSourceTerm):
@@ -140,6 +141,7 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
                             j_idx * cells + p)
         self._size = self.n_total * cells
         self._patterns = {}  # compressed-column layouts, by the set of non-zero blocks
+        self._layouts = {}  # COO layouts (name, rows, columns), by the same
         faces = len(self._area)
         self._dirichlet_mask = (np.zeros((nfld, faces), bool) if dirichlet_mask is None
                                 else np.asarray(dirichlet_mask, bool))
@@ -168,6 +170,33 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
         stored zeros; unknown k*cells + P is field k in cell P, as in FiPy.
         ``dt = None`` drops the transient term (a steady sweep).
         """
+        groups, active, rhs = self._blocks(old, dt)
+        order, rows, bounds = self._pattern(active)
+        data = np.concatenate([g[a].ravel() for g, a in zip(groups, active, strict=True)])[order]
+        kept = np.flatnonzero(data)  # zeros are not stored, as in FiPy's own build
+        matrix = scipy.sparse.csc_matrix((data[kept], rows[kept], np.searchsorted(kept, bounds)),
+                                         shape=(self._size, self._size))
+        return matrix, rhs
+
+    def entries(self, old, dt):
+        """The system of :meth:`linear_system` as (key, rows, columns, values, rhs): the
+        matrix's entries in COO form, zeros included, in a layout that depends only on the
+        set of non-zero blocks; ``key`` names that layout
+        (:class:`~granular_fv.numerics.sparse_sum.SparseSum`)."""
+        groups, active, rhs = self._blocks(old, dt)
+        key = b"".join(a.tobytes() for a in active)
+        if key not in self._layouts:
+            groups_rc = list(zip(self._group_rows, self._group_cols, active, strict=True))
+            self._layouts[key] = (layout_name(),
+                                  np.concatenate([r[a].ravel() for r, _, a in groups_rc]),
+                                  np.concatenate([c[a].ravel() for _, c, a in groups_rc]))
+        name, rows, cols = self._layouts[key]
+        values = np.concatenate([g[a].ravel() for g, a in zip(groups, active, strict=True)])
+        return name, rows, cols, values, rhs
+
+    def _blocks(self, old, dt):
+        """The blocks of the system: (the groups of cell blocks and of the faces' (P, Q)
+        and (Q, P) blocks, each (N N, count), which of their N N rows are non-zero, rhs)."""
         nfld, interior = self.n_fields, self._interior
         vol = self._volume
         # face flux coefficients: convection (central weights 1/2) and diffusion
@@ -193,16 +222,11 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
         nn = nfld * nfld
         groups = (diag.reshape(nn, -1), (ci - di).reshape(nn, -1), (-ci - di).reshape(nn, -1))
         active = tuple(np.any(g, axis=1) for g in groups)
-        order, rows, bounds = self._pattern(active)
-        data = np.concatenate([g[a].ravel() for g, a in zip(groups, active, strict=True)])[order]
-        kept = np.flatnonzero(data)  # zeros are not stored, as in FiPy's own build
-        matrix = scipy.sparse.csc_matrix((data[kept], rows[kept], np.searchsorted(kept, bounds)),
-                                         shape=(self._size, self._size))
         if self.n_total != nfld or np.any(self.fields != np.arange(nfld)):
             placed = np.zeros((self.n_total, rhs.shape[1]))
             placed[self.fields] = rhs
             rhs = placed
-        return matrix, rhs.ravel()
+        return groups, active, rhs.ravel()
 
     def _pattern(self, active):
         """Compressed-column layout of the blocks flagged in ``active`` (one mask per group).

@@ -1,16 +1,18 @@
-"""The linear solver of the 2D sweeps: a direct factorisation, reused across sweeps and steps.
+"""The linear solver of the 2D sweeps: GMRES with a preconditioner reused across sweeps and steps.
 
-Measured in docs/numerics.md ("Linear solvers for 2D"): SuperLU's fill grows
-10-20x per doubling of the mesh (2.6 s per factorisation at 32^2 with ten
-unknowns per cell), MKL PARDISO (``pypardiso``, METIS ordering) is 5x faster
-at 32^2 and 12-20x at 128^2, and near steady state only direct factorisations
-solve the system at all.  So a matrix is factorised (PARDISO; SuperLU where
-pypardiso is not installed) and that factorisation preconditions GMRES on the
-matrices of the following sweeps and steps, whatever their dt, until GMRES does
-not reach the tolerance within ``KRYLOV_ITERATIONS``, or the iterations spent beyond
-one per solve since the factorisation exceed a factorisation's cost in solves
-(``FACTORISATION_COST``); then the matrix is factorised afresh, PARDISO
-reusing its ordering when the pattern is one it has ordered.
+Measured in docs/numerics.md ("Linear solvers for 2D", "2D meshes"): near steady state no
+incomplete factorisation or multigrid preconditioner solves the 2D sweep systems, and a direct
+factorisation (MKL PARDISO, ``pypardiso``, METIS ordering) costs O(N^1.5): 10 s at 128^2.
+On an x-periodic mesh the sweep matrix averaged along x (:mod:`~.circulant`) is factorised
+in O(N) by an FFT along x and one banded LU per wavenumber, and where the state varies
+little along x it preconditions GMRES nearly exactly.  So a solver may hold an
+*approximation* (that x-average), tried first whenever a preconditioner is built, and falls
+back on the direct factorisation (PARDISO; SuperLU where pypardiso is not installed) when
+GMRES with a fresh approximation would not converge.  The preconditioner is kept across
+sweeps and steps, whatever their dt, until GMRES does not reach the tolerance within
+``KRYLOV_ITERATIONS``, or the iterations spent beyond one per solve since it was built exceed
+its cost in solves (``FACTORISATION_COST``, ``APPROXIMATION_COST``); then it is built afresh,
+PARDISO reusing its ordering when the pattern is one it has ordered.
 
 Every solve is of the correction d = x - x0 from the caller's guess x0 (the
 sweep's iterate), and stops on the true residual: ||b - A x||_2 <=
@@ -50,6 +52,9 @@ FACTORISATION_COST = 25
 #: The mesh size from which the cost grows: nested dissection on a 2D grid of N cells
 #: factorises in O(N^1.5) and solves in O(N log N), a ratio growing about as N^(1/2).
 COST_CELLS = 64 * 64
+#: The x-averaged approximation's cost in its own solves: building it and one solve both
+#: grow as the cells (one banded LU per wavenumber; 13-15 solves at 64^2 to 256^2).
+APPROXIMATION_COST = 15
 
 
 def factorisation_cost(cells: int) -> float:
@@ -89,12 +94,17 @@ def right_preconditioned_gmres(matrix, residual, precondition, target: float,
                                iterations: int, give_up: bool = False):
     """GMRES without restart on A d = r from d = 0 with A M^-1 (M^-1 = ``precondition``):
     (d, ||r - A d||_2, iterations used), stopping once the residual is below ``target``.
-    The preconditioned directions are kept, so that d costs no further solve; Givens
-    rotations give the residual of every iteration.  With ``give_up``, it also stops once
-    the mean reduction per iteration so far (after ``TREND_ITERATIONS``) would need more
-    than ``iterations`` to reach the target."""
+    The basis is orthogonalised by classical Gram-Schmidt applied twice (as stable as
+    the modified process, in two matrix-vector products with the basis: Giraud, Langou
+    and Rozloznik 2005, Comput. Math. Appl. 50, 1069).  The preconditioned directions are
+    kept, so that d costs no further solve; Givens rotations give the residual of every
+    iteration.  With ``give_up``, it also stops once the mean reduction per iteration so
+    far (after ``TREND_ITERATIONS``) would need more than ``iterations`` to reach the
+    target."""
     beta = float(np.linalg.norm(residual))
-    basis, directions = [residual / beta], []
+    basis = np.empty((iterations + 1, residual.size))
+    directions = np.empty((iterations, residual.size))
+    basis[0] = residual / beta
     upper = np.zeros((iterations + 1, iterations))  # the rotated Hessenberg matrix
     cosines, sines = np.zeros(iterations), np.zeros(iterations)
     rotated = np.zeros(iterations + 1)  # beta e_1, rotated
@@ -104,9 +114,10 @@ def right_preconditioned_gmres(matrix, residual, precondition, target: float,
         z = precondition(basis[k])
         w = matrix @ z
         column = np.zeros(k + 2)
-        for i, v in enumerate(basis):  # modified Gram-Schmidt
-            column[i] = float(v @ w)
-            w = w - column[i] * v
+        for _ in range(2):  # classical Gram-Schmidt, twice
+            projection = basis[:k + 1] @ w
+            w -= projection @ basis[:k + 1]
+            column[:k + 1] += projection
         column[k + 1] = h_next = float(np.linalg.norm(w))
         if not np.all(np.isfinite(column)):
             break
@@ -121,7 +132,7 @@ def right_preconditioned_gmres(matrix, residual, precondition, target: float,
         rotated[k + 1] = -sines[k] * rotated[k]
         rotated[k] = cosines[k] * rotated[k]
         upper[:k + 2, k] = column
-        directions.append(z)
+        directions[k] = z
         used = k + 1
         norm = abs(float(rotated[k + 1]))
         if norm <= target:
@@ -129,15 +140,13 @@ def right_preconditioned_gmres(matrix, residual, precondition, target: float,
         if give_up and used >= TREND_ITERATIONS and (
                 norm >= beta or np.log(target / beta) / np.log(norm / beta) * used > iterations):
             break
-        if h_next == 0.0:  # the Krylov space is invariant: the solution is exact
+        if h_next == 0.0 or k + 1 == iterations:  # invariant Krylov space, or the last
             break
-        basis.append(w / h_next)
-    d = np.zeros_like(residual)
-    if used:
-        y = scipy.linalg.solve_triangular(upper[:used, :used], rotated[:used])
-        for coefficient, z in zip(y, directions, strict=True):
-            d += coefficient * z
-    return d, norm, used
+        basis[k + 1] = w / h_next
+    if not used:
+        return np.zeros_like(residual), norm, used
+    y = scipy.linalg.solve_triangular(upper[:used, :used], rotated[:used])
+    return y @ directions[:used], norm, used
 
 
 #: MKL PARDISO's parameters (iparm, 0-based) for a non-symmetric matrix: its defaults
@@ -189,7 +198,11 @@ def _members(sorted_keys, keys) -> np.ndarray:
 class ReusedFactorisation:
     """Solve A x = b for a sequence of nearby matrices A (one per sweep)."""
 
-    def __init__(self, backend: str = "auto", cost: float = FACTORISATION_COST):
+    def __init__(self, backend: str = "auto", cost: float = FACTORISATION_COST,
+                 approximation=None):
+        """``approximation``: an object whose ``factorise(matrix)`` returns the solve of an
+        approximation of the matrix (RuntimeError if it is singular), tried before the
+        direct factorisation (:class:`~.circulant.XCirculant`), or None."""
         if backend not in ("auto", "pardiso", "superlu"):
             raise ValueError(f"backend must be auto, pardiso or superlu, not {backend!r}")
         self.backend = ("pardiso" if _pardiso() is not None else "superlu") \
@@ -197,20 +210,38 @@ class ReusedFactorisation:
         self.matrix = None
         self._pardiso = None
         self._pattern = Pattern()  # the entries PARDISO has ordered
-        self.factorisations = 0
+        self.approximation = approximation
+        self.factorisations = 0  # direct factorisations
+        self.approximations = 0  # approximations built
         self.analyses = 0
         self.krylov_iterations = 0
         self.preconditioner_solves = 0
         self._excess = 0  # GMRES iterations beyond one per solve since the factorisation
         self.cost = cost  # a factorisation's cost in solves
+        self._held_cost = cost  # that of the preconditioner held
 
     def reset(self) -> None:
-        """Forget the factorisation (the next solve factorises its matrix)."""
+        """Forget the preconditioner (the next solve builds one for its matrix)."""
         self.matrix = None
+
+    def _approximate(self, matrix) -> bool:
+        """Hold the approximation of ``matrix``; False if it is singular."""
+        self.matrix = None
+        try:
+            self._lu = self.approximation.factorise(matrix)
+        except RuntimeError as err:
+            log.debug("no approximation: %s", err)
+            return False
+        self.approximations += 1
+        self._excess = 0
+        self._held_cost = APPROXIMATION_COST
+        self.matrix = matrix
+        return True
 
     def _factorise(self, matrix) -> None:
         self.factorisations += 1
         self._excess = 0
+        self._held_cost = self.cost
         self.matrix = None
         if self.backend == "pardiso":
             self._lu = self._pardiso_factorisation(matrix)
@@ -268,14 +299,20 @@ class ReusedFactorisation:
         residual = rhs - matrix @ x
         if float(np.linalg.norm(residual)) <= target:
             return x
-        if self._excess > self.cost:
+        if self._excess > self._held_cost:
             self.matrix = None
         if self.matrix is not None:
             corrected, converged = self._correct(matrix, rhs, x, residual, target,
                                                  give_up=True)
             if converged:
                 return corrected
-            log.debug("GMRES with the held factorisation did not converge; factorising afresh")
+            log.debug("GMRES with the held preconditioner did not converge; building afresh")
+        if self.approximation is not None and self._approximate(matrix):
+            corrected, converged = self._correct(matrix, rhs, x, residual, target,
+                                                 give_up=True)
+            if converged:
+                return corrected
+            log.debug("GMRES with a fresh approximation did not converge; factorising")
         self._factorise(matrix)
         corrected, converged = self._correct(matrix, rhs, x, residual, target)
         if not np.all(np.isfinite(corrected)):
