@@ -170,9 +170,9 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
         stored zeros; unknown k*cells + P is field k in cell P, as in FiPy.
         ``dt = None`` drops the transient term (a steady sweep).
         """
-        groups, active, rhs = self._blocks(old, dt)
+        values, active, rhs = self._blocks(old, dt)
         order, rows, bounds = self._pattern(active)
-        data = np.concatenate([g[a].ravel() for g, a in zip(groups, active, strict=True)])[order]
+        data = np.concatenate(values)[order]
         kept = np.flatnonzero(data)  # zeros are not stored, as in FiPy's own build
         matrix = scipy.sparse.csc_matrix((data[kept], rows[kept], np.searchsorted(kept, bounds)),
                                          shape=(self._size, self._size))
@@ -183,7 +183,7 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
         matrix's entries in COO form, zeros included, in a layout that depends only on the
         set of non-zero blocks; ``key`` names that layout
         (:class:`~granular_fv.numerics.sparse_sum.SparseSum`)."""
-        groups, active, rhs = self._blocks(old, dt)
+        values, active, rhs = self._blocks(old, dt)
         key = b"".join(a.tobytes() for a in active)
         if key not in self._layouts:
             groups_rc = list(zip(self._group_rows, self._group_cols, active, strict=True))
@@ -191,42 +191,51 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
                                   np.concatenate([r[a].ravel() for r, _, a in groups_rc]),
                                   np.concatenate([c[a].ravel() for _, c, a in groups_rc]))
         name, rows, cols = self._layouts[key]
-        values = np.concatenate([g[a].ravel() for g, a in zip(groups, active, strict=True)])
-        return name, rows, cols, values, rhs
+        return name, rows, cols, np.concatenate(values), rhs
 
     def _blocks(self, old, dt):
-        """The blocks of the system: (the groups of cell blocks and of the faces' (P, Q)
-        and (Q, P) blocks, each (N N, count), which of their N N rows are non-zero, rhs)."""
+        """The non-zero blocks of the system: (their values by group, which of the N N
+        blocks of each group they are, rhs).  The groups are the cell blocks (N N, cells)
+        and the faces' (P, Q) and (Q, P) blocks (N N, interior faces); only the blocks of
+        field pairs that carry a face coefficient are worked out on the faces."""
         nfld, interior = self.n_fields, self._interior
-        vol = self._volume
+        nn, vol = nfld * nfld, self._volume
+        convection = self.convection.reshape(len(self._normals), nn, -1)
+        diffusion = self.diffusion.reshape(nn, -1)
+        pairs = np.flatnonzero(np.any(convection, axis=(0, 2)) | np.any(diffusion, axis=1))
         # face flux coefficients: convection (central weights 1/2) and diffusion
-        conv = np.einsum("dijf,df->ijf", self.convection, self._normals) * self._area
-        if np.any(conv[..., ~interior]):
+        conv = np.einsum("dkf,df->kf", convection[:, pairs], self._normals) * self._area
+        if np.any(conv[:, ~interior]):
             raise ValueError("convection coefficients must vanish on exterior faces")
-        diff = self.diffusion * (self._area / self._distance)
-        ci, di = 0.5 * conv[..., interior], diff[..., interior]
+        diff = diffusion[pairs] * (self._area / self._distance)
+        ci, di = 0.5 * conv[:, interior], diff[:, interior]
         # cell blocks: m V/dt - V R, plus each face's share for its two cells
         inertia = self.transient * (vol * (0.0 if dt is None else 1.0 / dt))
-        diag = -self.source_matrix * vol
-        idx = np.arange(nfld)
-        diag[idx, idx] += inertia
-        diag += self._face_to_cells(ci, di)
+        diag = (-self.source_matrix * vol).reshape(nn, -1)
+        diag[np.arange(nfld) * (nfld + 1)] += inertia
+        diag[pairs] += self._face_to_cells(ci, di)
         rhs = inertia * old + self.source * vol
         # value constraints: flux K (q_b - q_P) / d through the exterior faces
         ext = ~interior
-        dext = diff[..., ext] * self._dirichlet_mask[None, :, ext]
+        column = pairs % nfld  # the pair (i, j) is block i nfld + j
+        dext = diff[:, ext] * self._dirichlet_mask[column][:, ext]
         cells = self._exterior_cells
-        np.add.at(diag, (slice(None), slice(None), cells), dext)
-        np.add.at(rhs, (slice(None), cells),
-                  np.einsum("ijf,jf->if", dext, self._dirichlet_value[:, ext]))
-        nn = nfld * nfld
-        groups = (diag.reshape(nn, -1), (ci - di).reshape(nn, -1), (-ci - di).reshape(nn, -1))
-        active = tuple(np.any(g, axis=1) for g in groups)
+        np.add.at(diag, (pairs[:, None], cells[None, :]), dext)
+        inflow = np.zeros((nfld, len(cells)))
+        np.add.at(inflow, pairs // nfld, dext * self._dirichlet_value[column][:, ext])
+        np.add.at(rhs, (slice(None), cells), inflow)
+        values, active = [], []
+        for group, rows in ((diag, np.arange(nn)), (ci - di, pairs), (-ci - di, pairs)):
+            nonzero = np.any(group, axis=1)
+            mask = np.zeros(nn, bool)
+            mask[rows[nonzero]] = True
+            values.append(group[nonzero].ravel())
+            active.append(mask)
         if self.n_total != nfld or np.any(self.fields != np.arange(nfld)):
             placed = np.zeros((self.n_total, rhs.shape[1]))
             placed[self.fields] = rhs
             rhs = placed
-        return groups, active, rhs.ravel()
+        return values, tuple(active), rhs.ravel()
 
     def _pattern(self, active):
         """Compressed-column layout of the blocks flagged in ``active`` (one mask per group).
@@ -246,12 +255,10 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
         return self._patterns[key]
 
     def _face_to_cells(self, ci, di):
-        """Diagonal-block shares of the interior faces: +c/2 + D for the owner, -c/2 + D for
-        the neighbour."""
-        nfld = self.n_fields
-        share = (self._signed_incidence @ ci.reshape(nfld * nfld, -1).T
-                 + self._incidence @ di.reshape(nfld * nfld, -1).T)
-        return share.T.reshape(nfld, nfld, -1)
+        """Diagonal-block shares (blocks, cells) of the interior faces' blocks (blocks,
+        faces): +c/2 + D for the owner, -c/2 + D for the neighbour."""
+        share = self._signed_incidence @ ci.T + self._incidence @ di.T
+        return share.T
 
     def _buildMatrix(self, var, SparseMatrix, boundaryConditions=(), dt=None,
                      transientGeomCoeff=None, diffusionGeomCoeff=None):
