@@ -143,6 +143,7 @@ def measure_size(n: int, dts: list[float], steps: int, budget: float) -> dict:
                 break
             parts0, fact0, kry0 = timers.snapshot(), solver.factorisations, \
                 solver.krylov_iterations
+            approx0 = getattr(solver, "approximations", 0)
             solves0 = getattr(solver, "preconditioner_solves", 0)
             t0, cpu0 = time.perf_counter(), time.process_time()
             converged, sweeps, residual, update = model.step(dt, t + dt, scales)
@@ -156,6 +157,7 @@ def measure_size(n: int, dts: list[float], steps: int, budget: float) -> dict:
             record = {"t_s": t, "converged": bool(converged), "sweeps": int(sweeps),
                       "wall_s": wall, "cpu_s": cpu, "load_average": os.getloadavg()[0],
                       "factorisations": solver.factorisations - fact0,
+                      "approximations": getattr(solver, "approximations", 0) - approx0,
                       "preconditioner_solves": getattr(solver, "preconditioner_solves", 0)
                       - solves0,
                       "gmres_iterations": solver.krylov_iterations - kry0,
@@ -167,6 +169,7 @@ def measure_size(n: int, dts: list[float], steps: int, budget: float) -> dict:
             print(f"{n}x{n} dt {dt:g}: step {k + 1} {'ok' if converged else 'FAILED'} "
                   f"{wall:8.2f} s (CPU {cpu:.2f} s, load {record['load_average']:.1f})  "
                   f"sweeps {sweeps}  factorisations {record['factorisations']}"
+                  f"  x-averages {record['approximations']}"
                   f"  GMRES {record['gmres_iterations']}  "
                   + "  ".join(f"{p} {v:.2f}" for p, v in parts.items())
                   + f"  {peak_memory_mib():.0f} MiB", file=sys.stderr, flush=True)
@@ -194,6 +197,9 @@ def summarise(steps: list[dict]) -> dict:
                                  if len(ok) > 1 else None),
             "sweeps_per_step": float(np.mean([s["sweeps"] for s in ok])),
             "factorisations_per_step": float(np.mean([s["factorisations"] for s in ok])),
+            "approximations_per_step": float(np.mean([s.get("approximations", 0) for s in ok])),
+            "median_s": float(np.median([s["wall_s"] for s in ok])),
+            "median_cpu_s": (float(np.median(cpu)) if None not in cpu else None),
             "gmres_iterations_per_step": float(np.mean([s["gmres_iterations"] for s in ok])),
             "failed_steps": sum(not s["converged"] for s in steps),
             "failed_s": sum(s["wall_s"] for s in steps if not s["converged"]),
@@ -246,6 +252,13 @@ def report(out: dict) -> None:
     out["growth_exponent_later_steps"] = {
         f"dt={dt:g}": growth(out["sizes"], k, "s_per_step_later")
         for k, dt in enumerate(dts)}
+    out["growth_exponent_cpu"] = {f"dt={dt:g}": growth(out["sizes"], k, "cpu_s_per_step")
+                                  for k, dt in enumerate(dts)}
+    for size in out["sizes"]:  # the median step over every dt, as the target counts it
+        steps = [st for ph in size.get("phases", []) for st in ph["steps"] if st["converged"]]
+        if steps:
+            size["median_step_s"] = float(np.median([st["wall_s"] for st in steps]))
+            size["median_step_cpu_s"] = float(np.median([st["cpu_s"] for st in steps]))
 
     print("\nper accepted step (steps: accepted/measured; a failed step's time is apart)")
     print(f"{'cells':>9s} {'dt':>7s} {'steps':>5s} {'s/step':>8s} {'first':>8s} "
@@ -274,8 +287,13 @@ def report(out: dict) -> None:
             if ph["failed_steps"]:
                 print(f"{'':9s} {'':7s} failed steps: {ph['failed_steps']}, "
                       f"{ph['failed_s']:.2f} s")
+    for s in out["sizes"]:
+        if "median_step_s" in s:
+            print(f"{s['cells']:>4d}x{s['cells']:<4d} median step over every dt: "
+                  f"{s['median_step_s']:.2f} s (CPU {s['median_step_cpu_s']:.2f} s)")
     for label, exps in (("all steps", out["growth_exponent"]),
-                        ("steps after the first", out["growth_exponent_later_steps"])):
+                        ("steps after the first", out["growth_exponent_later_steps"]),
+                        ("CPU, all steps", out["growth_exponent_cpu"])):
         print(f"growth exponent (time per step ~ cells^b), {label}: "
               + ", ".join(f"{k}: {v:.2f}" if v is not None else f"{k}: -"
                           for k, v in exps.items()))
