@@ -17,8 +17,16 @@ resolves the expansion (its terms fall at least by half, |D| h <= 1/2, |E| h^2 <
 within 0.10.  Asserted for the L1 norm of all nine fields and the max norm of v and T (the
 max-norm errors of nu and A sit in wall cells, where the 1D columns' one-sided gradients make
 them first order, as in 1D: docs/numerics.md); a scheme of first order, or one whose order
-stalls more than 0.203 below 2, fails it.  Measured (docs/numerics.md): p_ex within 0.142 of 2
-on 16/32/64 (A_xy 1.858) and within 0.062 on 32/64/128 (A_xx 1.938).
+stalls more than 0.203 below 2, fails it.
+
+The one observed order from 64^2 to 128^2 (slow test): on a grid whose expansion's terms
+fall by rho = 1/10 (|D| h <= 1/10, |E| h^2 <= 1/100), p(h) = 2 + log2((1 + D h + E h^2) /
+(1 + D h/2 + E h^2/4)) is within 0.090 of 2 (the worst corner D h = -1/10, E h^2 = -1/100),
+so every L1 order is at least 1.910.  The manufactured solution is made for that: its
+columns' second mode is sin(3 pi y / H) (verification/manufactured2d.py, COLUMN), which
+keeps the wall cells' share of the errors, whose O(h) correction makes the O(h^3) term,
+small on 64^2; with sin(2 pi y / H) A_xz's order from 64^2 to 128^2 is 1.89
+(docs/two_dimensional.md, "Verification").  Measured: see docs/two_dimensional.md.
 """
 
 import numpy as np
@@ -26,10 +34,19 @@ import pytest
 
 from granular_fv.numerics.fields import FIELDS, TEMP, VX, VY
 from granular_fv.verification.manufactured2d import steady_errors_2d
-from granular_fv.verification.orders import extrapolated_orders, next_term_bound, observed_orders
+from granular_fv.verification.orders import (
+    extrapolated_orders,
+    next_term_bound,
+    observed_orders,
+    order_deviation_bound,
+)
 
 #: |p_ex - 2| on three grids whose coarsest resolves the error expansion.
 BOUND = next_term_bound()
+#: The ratio by which the error expansion's terms fall on 64^2 (the manufactured solution's
+#: design), and the lowest observed order from 64^2 to 128^2 that it allows.
+RESOLVED_ON_64 = 0.1
+LOWEST_ORDER_FROM_64 = 2.0 - order_deviation_bound(RESOLVED_ON_64)
 
 
 def assert_converging_to_second_order(errors, rows=slice(None)):
@@ -55,8 +72,32 @@ def test_velocity_and_temperature_converge_at_second_order_in_the_max_norm(error
     assert_converging_to_second_order([e.max(axis=(1, 2)) for e in errors], [VX, VY, TEMP])
 
 
+@pytest.fixture(scope="module")
+def fine_errors():
+    """L1 errors (3, 9) on 32^2, 64^2 and 128^2 (128^2 takes 30-45 s)."""
+    return [steady_errors_2d(n).mean(axis=(1, 2)) for n in (32, 64, 128)]
+
+
 @pytest.mark.slow
-def test_all_nine_fields_converge_at_second_order_from_32_to_128():
-    """The same on 32^2, 64^2 and 128^2 (128^2 takes about 45 s)."""
-    assert_converging_to_second_order([steady_errors_2d(n).mean(axis=(1, 2))
-                                       for n in (32, 64, 128)])
+def test_all_nine_fields_converge_at_second_order_from_32_to_128(fine_errors):
+    assert_converging_to_second_order(fine_errors)
+
+
+@pytest.mark.slow
+def test_every_order_from_64_to_128_is_second_order_within_the_resolved_bound(fine_errors):
+    """p(64^2 -> 128^2) >= 2 - 0.090 = 1.910 for the L1 norm of all nine fields."""
+    orders = observed_orders(fine_errors[1:])[0]
+    assert np.all(orders >= LOWEST_ORDER_FROM_64), (
+        LOWEST_ORDER_FROM_64, dict(zip(FIELDS, orders.round(3), strict=True)))
+
+
+def test_the_order_bound_is_the_largest_deviation_over_the_resolved_expansion():
+    """Errors C h^2 (1 + D h + E h^2) with |D| h <= 1/10, |E| h^2 <= 1/100 on the coarse grid:
+    every observed order is within the bound of 2, and the worst corner reaches it."""
+    d, e = np.meshgrid(np.linspace(-1.0, 1.0, 41) * RESOLVED_ON_64,
+                       np.linspace(-1.0, 1.0, 41) * RESOLVED_ON_64**2)
+    h = np.array([1.0, 0.5])[:, None, None]
+    errors = h**2 * (1.0 + d * h + e * h**2)
+    deviation = np.abs(observed_orders(errors)[0] - 2.0)
+    assert deviation.max() <= 2.0 - LOWEST_ORDER_FROM_64 + 1e-12
+    assert deviation.max() >= 2.0 - LOWEST_ORDER_FROM_64 - 1e-12

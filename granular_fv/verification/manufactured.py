@@ -43,6 +43,10 @@ class ManufacturedState:
     amplitude: float = 0.0  # relative amplitude of the time modulation
     omega: float = 50.0  # [1/s]
     nu_wall_gradient: bool = True  # False: d nu/dy = 0 on the walls (for the -mu grad nu flux)
+    #: wavenumber, in units of pi/H, of the parts written s2, c2 below; the time-modulated
+    #: parts vanish on the walls for any mode but ν's with ``nu_wall_gradient=False``, which
+    #: vanishes at the top wall for even modes only
+    second_mode: int = 2
 
     def _modulation(self, t):
         return 1.0 + self.amplitude * np.sin(self.omega * t)
@@ -54,22 +58,23 @@ class ManufacturedState:
         """(q, dq/dy, dq/dt), each (9, len(y)), in the order of granular_fv.numerics.fields."""
         h, k = self.height, np.pi / self.height
         s, c = np.sin(k * y), np.cos(k * y)
-        s2, c2 = np.sin(2 * k * y), np.cos(2 * k * y)
+        k2 = self.second_mode * k
+        s2, c2 = np.sin(k2 * y), np.cos(k2 * y)
         mod, rate = self._modulation(t), self._modulation_rate(t)
         u, t0 = self.wall_speed, self.temperature0
         # (value, d/dy) of the constant part, and of the modulated part (vanishes on walls)
-        nu_var = ((0.02 * self.nu0 * s2, 0.04 * self.nu0 * k * c2) if self.nu_wall_gradient
-                  else (0.02 * self.nu0 * (1 - c2), 0.04 * self.nu0 * k * s2))
+        nu_var = ((0.02 * self.nu0 * s2, 0.02 * self.nu0 * k2 * c2) if self.nu_wall_gradient
+                  else (0.02 * self.nu0 * (1 - c2), 0.02 * self.nu0 * k2 * s2))
         parts = [
             ((self.nu0 * (1 + 0.06 * c), -self.nu0 * 0.06 * k * s), nu_var),
-            ((u * (y / h - 0.5), u / h + 0 * y), (0.1 * u * s2, 0.2 * u * k * c2)),
+            ((u * (y / h - 0.5), u / h + 0 * y), (0.1 * u * s2, 0.1 * u * k2 * c2)),
             ((0 * y, 0 * y), (self.vy0 * s, self.vy0 * k * c)),
             ((t0 * (1 + 0.3 * c), -0.3 * t0 * k * s), (0.1 * t0 * s, 0.1 * t0 * k * c)),
             ((0.42 + 0.05 * c, -0.05 * k * s), (0.03 * s, 0.03 * k * c)),
-            ((0.30 + 0.03 * c2, -0.06 * k * s2), (0.02 * s, 0.02 * k * c)),
-            ((0.08 + 0.04 * c, -0.04 * k * s), (0.03 * s2, 0.06 * k * c2)),
+            ((0.30 + 0.03 * c2, -0.03 * k2 * s2), (0.02 * s, 0.02 * k * c)),
+            ((0.08 + 0.04 * c, -0.04 * k * s), (0.03 * s2, 0.03 * k2 * c2)),
             ((0.03 * c, -0.03 * k * s), (0.01 * s, 0.01 * k * c)),
-            ((0.02 + 0.01 * c2, -0.02 * k * s2), (0.01 * s2, 0.02 * k * c2)),
+            ((0.02 + 0.01 * c2, -0.01 * k2 * s2), (0.01 * s2, 0.01 * k2 * c2)),
         ]
         q = np.array([base[0] + mod * var[0] for base, var in parts])
         dq = np.array([base[1] + mod * var[1] for base, var in parts])

@@ -1,9 +1,10 @@
 """Manufactured solutions on x-periodic 2D meshes (docs/numerics.md, "2D meshes").
 
-The state is the 1D manufactured state of :mod:`~granular_fv.verification.manufactured`
-plus, in every field, a part that varies along x, ``a_f w_f(y) cos(k x + phase_f)``
-with k = 2 pi / L and w_f = sin(pi y / H) for the fields with wall data (v_x,
-v_y, T, A: the walls keep the 1D data) and w = 1 + cos(pi y / H)/2 for nu.  The
+The state is the 1D manufactured state of :mod:`~granular_fv.verification.manufactured`,
+with its second mode at 3 pi / H (``COLUMN``), plus, in every field, a part that varies
+along x, ``a_f w_f(y) cos(k x + phase_f)`` with k = 2 pi / L and w_f = sin(pi y / H) for
+the fields with wall data (v_x, v_y, T, A: the walls keep the columns' data) and
+w = 1 + cos(pi y / H)/2 for nu.  The
 continuous 2D balance laws (:func:`granular_fv.physics.balance.rates_2d`) on it
 give the source; flux divergences are sixth-order central differences of the
 analytic fluxes (:func:`~granular_fv.physics.balance.fluxes_2d`) along x and y,
@@ -14,7 +15,7 @@ faces, so that it adds no mass to the periodic box.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,6 +31,14 @@ from granular_fv.verification.manufactured import (
     verification_engine,
 )
 
+#: The columns' state: the 1D state with its second mode sin(3 pi y / H) instead of
+#: sin(2 pi y / H).  With the mode 2 the L1 errors on 64^2 carry an O(h^3) part of 10-15 %
+#: of their O(h^2) part (observed orders 1.89-1.93 from 64^2 to 128^2, deviations halving
+#: with each refinement), the responses to the wall cells' first-order truncation errors
+#: (20-30 % of the A errors) and to the interior truncation of the A rows; with the mode 3
+#: the interior O(h^2) error, which grows with the modes' wavenumbers faster than the wall
+#: cells' part, outweighs them (docs/two_dimensional.md, "Verification").
+COLUMN = ManufacturedState(second_mode=3)
 #: Amplitudes of the x-dependent parts (nu, v_x, v_y, T, five A components), in the
 #: fields' units, and their phases.
 X_AMPLITUDES = (0.02 * 0.45, 0.1 * 2.0, 0.02, 0.1 * 0.01, 0.02, 0.015, 0.02, 0.01, 0.01)
@@ -40,7 +49,7 @@ X_PHASES = (0.0, 0.7, 1.9, 2.6, 0.4, 1.3, 3.0, 4.1, 5.2)
 class ManufacturedState2D:
     """q*(x, y) on [0, L) x [0, H], periodic in x (steady)."""
 
-    column: ManufacturedState = field(default_factory=ManufacturedState)
+    column: ManufacturedState = COLUMN
     length: float = 0.02  # L [m]
 
     def fields(self, x, y):

@@ -19,8 +19,16 @@ when its terms fall at least by a ratio rho: |D| h <= rho and |E| h^2 <= rho^2 g
     |p_ex - n| <= 9 rho^2 / (16 ln 2)        (0.203 for rho = 1/2),
 
 equivalently ``|delta(h/2) - delta(h)/2| <= 9 rho^2 / (32 ln 2)``: the deviation halves to
-within half that bound.  A scheme of a lower order m < n, or whose order stalls at
-n - s with s above the bound, fails it: its p_ex tends to m, or to n - s.
+within half that bound.  On a grid h whose expansion falls by rho, the one observed order
+p(h) itself is within
+
+    max over the signs of |log2((1 +- rho +- rho^2) / (1 +- rho/2 +- rho^2/4))|
+
+of n (0.090 for rho = 1/10, whose worst case is D h = -rho, E h^2 = -rho^2), with the
+terms beyond E h^2 at most rho^3 and neglected.
+
+A scheme of a lower order m < n, or whose order stalls at n - s with s above the bound,
+fails it: its p_ex tends to m, or to n - s.
 """
 
 from __future__ import annotations
@@ -49,6 +57,18 @@ def next_term_bound(rho: float = RESOLVED) -> float:
     """The bound 9 rho^2 / (16 ln 2) on |p_ex - n| from the neglected b h^2 / 2, on a
     coarsest grid where the expansion's terms fall by ``rho``."""
     return 9.0 * rho**2 / (16.0 * np.log(2.0))
+
+
+def order_deviation_bound(rho: float) -> float:
+    """The largest |p(h) - n| of one observed order on a grid h where the error expansion's
+    terms fall by ``rho`` (|D| h <= rho, |E| h^2 <= rho^2), from the exact
+    p(h) - n = log2((1 + D h + E h^2) / (1 + D h/2 + E h^2/4)), whose extremes lie at the
+    corners of that box."""
+    def order_deviation(d, e):
+        return abs(np.log2((1.0 + d + e) / (1.0 + d / 2.0 + e / 4.0)))
+
+    return float(max(order_deviation(d * rho, e * rho**2) for d in (-1.0, 1.0)
+                     for e in (-1.0, 1.0)))
 
 
 def two_term_fit(h, errors, powers) -> tuple[float, float]:
