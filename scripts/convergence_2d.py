@@ -1,7 +1,8 @@
 """Observed orders of accuracy of the 2D engine on the 2D manufactured solution.
 
 Draws docs/figures/convergence_2d.png and writes docs/figures/convergence_2d.json
-(L1, rms and max errors of the nine fields and their orders) on n x n cells.
+(L1, rms and max errors of the nine fields and their orders, and the part of the L1 error
+in the two rows of wall cells) on n x n cells.
 Runs in about 20 s with the default 16 32 64:
 
     python scripts/convergence_2d.py [--cells 16 32 64 128]
@@ -21,10 +22,12 @@ import numpy as np  # noqa: E402
 
 from granular_fv.numerics.fields import FIELDS  # noqa: E402
 from granular_fv.verification.manufactured2d import steady_errors_2d  # noqa: E402
+from granular_fv.verification.orders import extrapolated_orders  # noqa: E402
 
 FIGURES = Path(__file__).resolve().parents[1] / "docs" / "figures"
 NORMS = {"L1": lambda e: e.mean(axis=(1, 2)), "rms": lambda e: np.sqrt((e**2).mean(axis=(1, 2))),
-         "max": lambda e: e.max(axis=(1, 2))}
+         "max": lambda e: e.max(axis=(1, 2)),
+         "L1_wall_rows": lambda e: (e[:, 0] + e[:, -1]).sum(axis=1) / e[0].size}
 
 
 def main() -> None:
@@ -47,6 +50,10 @@ def main() -> None:
         for row, (a, b) in zip(out[f"order_{norm}"], pairs, strict=True):
             print(f"  {a}->{b}: " + " ".join(f"{name} {o:.2f}"
                                             for name, o in zip(FIELDS, row, strict=True)))
+    out["extrapolated_order_L1"] = extrapolated_orders(out["order_L1"]).tolist()
+    for row, n in zip(out["extrapolated_order_L1"], args.cells, strict=False):
+        print(f"  p_ex (L1) from {n}^2: " + " ".join(f"{name} {o:.3f}"
+                                                   for name, o in zip(FIELDS, row, strict=True)))
     (FIGURES / "convergence_2d.json").write_text(json.dumps(out, indent=1))
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     h = 1.0 / np.array(args.cells)

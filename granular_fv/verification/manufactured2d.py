@@ -32,12 +32,14 @@ from granular_fv.verification.manufactured import (
 )
 
 #: The columns' state: the 1D state with its second mode sin(3 pi y / H) instead of
-#: sin(2 pi y / H).  With the mode 2 the L1 errors on 64^2 carry an O(h^3) part of 10-15 %
-#: of their O(h^2) part (observed orders 1.89-1.93 from 64^2 to 128^2, deviations halving
-#: with each refinement), the responses to the wall cells' first-order truncation errors
-#: (20-30 % of the A errors) and to the interior truncation of the A rows; with the mode 3
-#: the interior O(h^2) error, which grows with the modes' wavenumbers faster than the wall
-#: cells' part, outweighs them (docs/two_dimensional.md, "Verification").
+#: sin(2 pi y / H).  With the mode 2 the L1 errors on 64^2 carry an O(h^3) part of 11-19 %
+#: of their O(h^2) part for nu, T and A (orders 1.89-1.93 from 64^2 to 128^2, deviations
+#: halving with each refinement), chiefly the responses to the wall cells' first-order
+#: truncation errors (9-27 % of the A errors on 64 cells) and to the interior truncation of
+#: the A and T rows; with the mode 3 the interior error is larger and the wall cells'
+#: responses smaller (at most 8 % of any field's error on 64 cells), and 64^2 resolves the
+#: error expansion to about 1/10 per term (docs/two_dimensional.md, "Verification";
+#: scripts/mms_error_sources.py).
 COLUMN = ManufacturedState(second_mode=3)
 #: Amplitudes of the x-dependent parts (nu, v_x, v_y, T, five A components), in the
 #: fields' units, and their phases.
