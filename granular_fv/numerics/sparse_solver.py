@@ -91,7 +91,7 @@ def _mkl_runtime() -> str:
 
 
 def right_preconditioned_gmres(matrix, residual, precondition, target: float,
-                               iterations: int, give_up: bool = False):
+                               iterations: int, give_up: bool = False, workspace=None):
     """GMRES without restart on A d = r from d = 0 with A M^-1 (M^-1 = ``precondition``):
     (d, ||r - A d||_2, iterations used), stopping once the residual is below ``target``.
     The basis is orthogonalised by classical Gram-Schmidt applied twice (as stable as
@@ -100,10 +100,14 @@ def right_preconditioned_gmres(matrix, residual, precondition, target: float,
     kept, so that d costs no further solve; Givens rotations give the residual of every
     iteration.  With ``give_up``, it also stops once the mean reduction per iteration so
     far (after ``TREND_ITERATIONS``) would need more than ``iterations`` to reach the
-    target."""
+    target.  ``workspace``: arrays (iterations + 1, n) and (iterations, n) to hold the
+    basis and the directions (allocated here if None; a caller that solves repeatedly
+    keeps them, so that their memory is not mapped afresh at every solve)."""
     beta = float(np.linalg.norm(residual))
-    basis = np.empty((iterations + 1, residual.size))
-    directions = np.empty((iterations, residual.size))
+    if workspace is None:
+        workspace = (np.empty((iterations + 1, residual.size)),
+                     np.empty((iterations, residual.size)))
+    basis, directions = workspace
     basis[0] = residual / beta
     upper = np.zeros((iterations + 1, iterations))  # the rotated Hessenberg matrix
     cosines, sines = np.zeros(iterations), np.zeros(iterations)
@@ -219,6 +223,7 @@ class ReusedFactorisation:
         self._excess = 0  # GMRES iterations beyond one per solve since the factorisation
         self.cost = cost  # a factorisation's cost in solves
         self._held_cost = cost  # that of the preconditioner held
+        self._workspace = None  # GMRES's basis and directions, kept across solves
 
     def reset(self) -> None:
         """Forget the preconditioner (the next solve builds one for its matrix)."""
@@ -281,8 +286,11 @@ class ReusedFactorisation:
     def _correct(self, matrix, rhs, x, r, target, give_up=False):
         """x corrected by GMRES preconditioned with the held factorisation (r = b - A x, its
         residual); (x, converged)."""
+        if self._workspace is None or self._workspace[1].shape[1] != r.size:
+            self._workspace = (np.empty((KRYLOV_ITERATIONS + 1, r.size)),
+                               np.empty((KRYLOV_ITERATIONS, r.size)))
         d, _, used = right_preconditioned_gmres(matrix, r, self._precondition, target,
-                                                KRYLOV_ITERATIONS, give_up)
+                                                KRYLOV_ITERATIONS, give_up, self._workspace)
         self.krylov_iterations += used
         self._excess += max(used - 1, 0)
         x = x + d
