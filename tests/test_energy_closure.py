@@ -236,10 +236,12 @@ def test_case_keys_of_the_closure():
     assert case.energy_closure_model() == EnergyClosure("shape", 9.0, 2.0, 0.0, 0.0, 0.1, 0.7,
                                                         restitution=e)
     for bad, why in (("shere", 'must be "sphere" or [c, k, b_G, b_S, c_R, b_C, k_R, a_R, '
-                               'p_R]'),
+                               'p_R, q_R, m_C]'),
                      ([1.0, 0.0], "k = 0.0 must be in"),
                      ([1.0, 2.0, 0.1, 1.5], "b_S = 1.5 must be in [0, 1]"),
-                     ([1, 2, 3, 0, 0.1, 6, 7, 8, 0, 1], "1 to 9 numbers"),
+                     ([1, 2, 3, 0, 0.1, 6, 7, 8, 0, 1, 1, 1], "1 to 11 numbers"),
+                     ([1, 2, 0, 0, 0.1, 1, 2, 0, 0, 1.5], "q_R = 1.5 must be in [0, 1]"),
+                     ([1, 2, 0, 0, 0.1, 1, 2, 0, 0, 1, 0], "m_C = 0 must be in (0, inf)"),
                      ([-1.0], "c = -1.0"),
                      ([1.0, 2.0, 0.0, 0.0, 0.1, 0.0, 0.0], "k_R = 0.0 must be in (0, inf)"),
                      ([1.0, 2.0, 0.0, 0.0, -0.1], "c_R = -0.1"),
@@ -363,10 +365,10 @@ def test_calibration_outputs_and_leave_one_out(calibration):
     assert set(fragment) == {"material.alpha", "material.nu_c", "orientation.phi",
                              "orientation.psi", "temperature.dissipation"}
     assert fragment["material.alpha"] <= 1.0 and len(fragment["orientation.psi"]) == 6
-    c, k, b_g, b_s, c_r, b_c, k_r, a_r, p_r = fragment["temperature.dissipation"]
+    c, k, b_g, b_s, c_r, b_c, k_r, a_r, p_r, q_r, m_c = fragment["temperature.dissipation"]
     assert c > 0 and k > 0 and b_g > 0 and b_s == 0.0
     assert b_c == 0.0 and k_r == 2.0  # held unless freed: the closure's defaults
-    assert a_r == 0.0 and p_r == 0.0
+    assert a_r == 0.0 and p_r == 0.0 and q_r == 0.0 and m_c == 1.0
     assert "--set-file" in text
     fitted = json.loads((calibration / "parameters.json").read_text())
     # one restitution: the rotational exchange cannot be told from the (1 - e^2) excess

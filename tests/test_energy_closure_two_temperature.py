@@ -129,7 +129,7 @@ def test_case_keys_of_the_two_temperature_exchange():
         "shape", *values, restitution=case.material.restitution)
     for bad, why in ((values[:7] + [-0.1], "a_R = -0.1 must be in [0, inf)"),
                      (values[:8] + [1.5], "p_R = 1.5 must be in [0, 1]"),
-                     (values + [1.0], "1 to 9 numbers")):
+                     (values + [1.0, 1.0, 1.0], "1 to 11 numbers")):
         with pytest.raises(CaseError, match="temperature.dissipation") as err:
             load_case(base, {"temperature.dissipation": bad})
         assert why in str(err.value)

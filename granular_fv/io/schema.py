@@ -176,12 +176,12 @@ class TemperatureSection:
                                                  "(Garzo-Dufty; optional, off by default)")
     dissipation: str | list = key("sphere",
                                   doc='energy closure: "sphere" (Gamma of spheres), or [c, k, '
-                                      'b_G, b_S, c_R, b_C, k_R, a_R, p_R]: Gamma times F = 1 + '
-                                      'c |r_g|^k (1 - b_S S)/(1 + b_G G + (b_C |r_g| G)^4) + c_R '
-                                      '|r_g|^k_R (1 + e)^2 s^p_R/(1 - e^2 + a_R (1 + e)^2 s), '
-                                      's = 1/(1 + (b_C |r_g| G)^4), G = nu g0 (trailing ones '
-                                      'default to k = 2, b_G = b_S = c_R = b_C = 0, k_R = 2, '
-                                      'a_R = p_R = 0)')
+                                      'b_G, b_S, c_R, b_C, k_R, a_R, p_R, q_R, m_C]: Gamma times '
+                                      'F = 1 + c |r_g|^k (1 - b_S S)/(1 + b_G G + s_G^4) + c_R '
+                                      '|r_g|^k_R (1 + e)^2 s^p_R (1 - q_R s)/(1 - e^2 + a_R '
+                                      '(1 + e)^2 s), s_G = b_C |r_g|^m_C G, s = 1/(1 + s_G^4), '
+                                      'G = nu g0 (trailing ones default to k = 2, b_G = b_S = '
+                                      'c_R = b_C = 0, k_R = 2, a_R = p_R = q_R = 0, m_C = 1)')
     correlation_length: str = key("none", choices=("none", "extended"),
                                   doc='"none" (standard kinetic theory) or "extended": Gamma '
                                       'divided by the correlation length L/d of extended kinetic '

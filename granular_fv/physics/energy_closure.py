@@ -5,9 +5,9 @@ The collisional dissipation of the sphere closure (:func:`granular_fv.physics.cl
 collisional_dissipation`, Gamma_s = 12 (1 - e^2) nu G rho_p T^(3/2) / (sqrt(pi) d)) is
 multiplied by
 
-    F = 1 + c |r_g|^k (1 - b_S S) / (1 + b_G G + (b_C |r_g| G)^4)
-          + c_R |r_g|^k_R (1 + e)^2 s^p_R / (1 - e^2 + a_R (1 + e)^2 s),
-    s = 1 / (1 + (b_C |r_g| G)^4),      G = nu g0(nu),
+    F = 1 + c |r_g|^k (1 - b_S S) / (1 + b_G G + (b_C |r_g|^m_C G)^4)
+          + c_R |r_g|^k_R (1 + e)^2 s^p_R (1 - q_R s) / (1 - e^2 + a_R (1 + e)^2 s),
+    s = 1 / (1 + (b_C |r_g|^m_C G)^4),      G = nu g0(nu),
 
 with S the alignment of A (:func:`granular_fv.physics.orientation.alignment`).  The first
 excess scales with the sphere dissipation (1 - e^2): the stronger normal dissipation of the
@@ -19,7 +19,10 @@ a dense-limit saturation: the extra loss needs a rod to turn between collisions,
 can while the free path d / (6 sqrt(2) G) is long against the length |r_g| d by which its
 ends reach past the volume-equivalent sphere; (b_C |r_g| G)^4 turns the excess off where
 that ratio falls below about 1/b_C (the power 4 makes it a switch; the data cannot tell
-4 from 3 or 6).
+4 from 3 or 6).  m_C > 0 (``cage_exponent``, default 1: that group) sets the group
+b_C |r_g|^m_C G; m_C = 2 compares the contact density with the rotational compliance
+kappa ~ r_g^2 of a rod, the share of a contact's impulse that acts on its rotation: the
+rotations of a rod are quenched by its enduring contacts where kappa G is large.
 
 The second excess is the translational energy that eccentric collisions hand to the
 rotations, reduced from a two-temperature balance (translational T, rotational T_r; rough
@@ -33,6 +36,12 @@ X D_r/(X + D_r), i.e. the term above with a_R (1 + e)^2 = (1 - e^2) X/D_r: a_R >
 cold-rotation limit c_R |r_g|^k_R (1 + e)/(1 - e) (nothing given back).  The dense switch s
 either hinders the exchange itself (X ~ s) or damps the rotations (D_r ~ 1/s, by enduring
 and multiple contacts); p_R in [0, 1] (``exchange_switch``) is the share of the first.
+q_R in [0, 1] (``caged_exchange``) is the share of the exchange that only caged grains
+lose: a share s of the collisions is between free grains, whose rotations equilibrate with
+the translation and give that share back, a share 1 - s between caged grains, whose
+rotations the enduring contacts damp, so that they lose all of it.  With a_R = p_R = 0
+and q_R = 1 the term is c_R |r_g|^k_R (1 + e)/(1 - e) (1 - s): cold rotations in dense flow,
+none in dilute flow.
 c_R |r_g|^k_R >= 0 (``exchange`` c_R, ``exchange_exponent`` k_R > 0, default 2; kappa ~ r_g^2
 near spheres gives k_R = 2) is the exchange per collision.  As e -> 1 with a_R > 0 the term
 tends to c_R |r_g|^k_R s^(p_R - 1)/a_R (equipartition, T_r -> T); the closure still needs
@@ -43,8 +52,8 @@ Equivalently the dissipation uses an effective restitution e_eff with
 
 F = 1 exactly for ``model = "sphere"`` (the default), for c = c_R = 0 and for r_g = 0: the
 sphere closure is then used unchanged (:meth:`EnergyClosure.is_sphere`; no arithmetic is
-done).  With a_R = p_R = 0 (their defaults) the exchange is evaluated as
-c_R |r_g|^k_R (1 + e)/(1 - e).
+done).  With a_R = p_R = q_R = 0 (their defaults) the exchange is evaluated as
+c_R |r_g|^k_R (1 + e)/(1 - e), and with m_C = 1 (its default) the group as b_C |r_g| G.
 F does not depend on T, so Gamma keeps its T^(3/2) scaling; its nu- and A-derivatives
 (:meth:`EnergyClosure.dissipation`) are analytic, dS/dA from the eigenvector of A'
 (:func:`alignment_gradient`).
@@ -63,16 +72,18 @@ from granular_fv.physics.tensors import unpack_orientation
 #: The closure's names in case files (``temperature.dissipation``).
 MODELS = ("sphere", "shape")
 #: The parameters in the order of the case key
-#: ``temperature.dissipation = [c, k, b_G, b_S, c_R, b_C, k_R, a_R, p_R]`` (their names in
-#: ``granular-fv fit``), with their defaults and ranges.
+#: ``temperature.dissipation = [c, k, b_G, b_S, c_R, b_C, k_R, a_R, p_R, q_R, m_C]`` (their
+#: names in ``granular-fv fit``), with their defaults and ranges.
 PARAMETERS = {"c": (None, 0.0, None), "k": (2.0, 0.0, None), "b_G": (0.0, 0.0, None),
               "b_S": (0.0, 0.0, 1.0), "c_R": (0.0, 0.0, None), "b_C": (0.0, 0.0, None),
-              "k_R": (2.0, 0.0, None), "a_R": (0.0, 0.0, None), "p_R": (0.0, 0.0, 1.0)}
+              "k_R": (2.0, 0.0, None), "a_R": (0.0, 0.0, None), "p_R": (0.0, 0.0, 1.0),
+              "q_R": (0.0, 0.0, 1.0), "m_C": (1.0, 0.0, None)}
 #: The range that ``granular-fv fit`` explores for each parameter, and the largest values
 #: a case accepts (a larger c overflows the factor long before a run could use it).
 PARAMETER_BOUNDS = {"c": (0.0, 200.0), "k": (0.2, 8.0), "b_G": (0.0, 20.0), "b_S": (0.0, 1.0),
                     "c_R": (0.0, 10.0), "b_C": (0.0, 20.0), "k_R": (0.2, 8.0),
-                    "a_R": (0.0, 10.0), "p_R": (0.0, 1.0)}
+                    "a_R": (0.0, 10.0), "p_R": (0.0, 1.0), "q_R": (0.0, 1.0),
+                    "m_C": (0.2, 8.0)}
 #: The power of the dense-limit switch (b_C |r_g| G)^CAGE_POWER.
 CAGE_POWER = 4.0
 #: Change of the full A per unit change of each of its five stored components.
@@ -93,6 +104,8 @@ class EnergyClosure:
     exchange_exponent: float = 2.0  # k_R > 0, growth of the exchange with |r_g|
     rotation_heating: float = 0.0  # a_R >= 0, exchange over the rotations' own loss
     exchange_switch: float = 0.0  # p_R in [0, 1], share of the dense switch hindering exchange
+    caged_exchange: float = 0.0  # q_R in [0, 1], share of the exchange lost by caged grains only
+    cage_exponent: float = 1.0  # m_C > 0, the switch's group b_C |r_g|^m_C G
     restitution: float | None = None  # e_n of the grains, < 1 (needed when c_R > 0)
 
     def __post_init__(self):
@@ -119,8 +132,8 @@ class EnergyClosure:
 
     def exchange_excess(self, aspect_ratio: float, g=None):
         """The rotational-exchange part of F - 1 at contact density(ies) G = nu g0 ``g``
-        (needed only when a_R > 0 or p_R > 0 with b_C > 0):
-        c_R |r_g|^k_R (1 + e)^2 s^p_R / (1 - e^2 + a_R (1 + e)^2 s)."""
+        (needed only when a_R, p_R or q_R > 0 with b_C > 0):
+        c_R |r_g|^k_R (1 + e)^2 s^p_R (1 - q_R s) / (1 - e^2 + a_R (1 + e)^2 s)."""
         return self._exchange_slope(aspect_ratio, g)[0]
 
     def _exchange_slope(self, aspect_ratio: float, g):
@@ -129,9 +142,9 @@ class EnergyClosure:
             return 0.0, 0.0
         e = self._exchange_restitution()
         size = self.exchange * abs(aspect_ratio) ** self.exchange_exponent
-        if self.rotation_heating == 0.0 and self.exchange_switch == 0.0:  # cold rotations
+        if not self._switched_exchange():  # cold rotations
             return size * (1.0 + e) / (1.0 - e), 0.0
-        cage = self.cage_damping * abs(aspect_ratio)
+        cage = self._cage(aspect_ratio)
         if cage == 0.0:  # s = 1
             s, d_log_s = 1.0, 0.0
         else:
@@ -140,7 +153,22 @@ class EnergyClosure:
         heated = self.rotation_heating * (1.0 + e) ** 2
         denominator = 1.0 - e * e + heated * s
         value = size * (1.0 + e) ** 2 * s ** self.exchange_switch / denominator
-        return value, value * (self.exchange_switch - heated * s / denominator) * d_log_s
+        slope = value * (self.exchange_switch - heated * s / denominator) * d_log_s
+        if self.caged_exchange == 0.0:
+            return value, slope
+        caged = 1.0 - self.caged_exchange * s  # the share lost by caged grains only
+        return value * caged, slope * caged - value * self.caged_exchange * s * d_log_s
+
+    def _cage(self, aspect_ratio: float) -> float:
+        """b_C |r_g|^m_C, the switch's group per unit contact density G."""
+        if self.cage_exponent == 1.0:
+            return self.cage_damping * abs(aspect_ratio)
+        return self.cage_damping * abs(aspect_ratio) ** self.cage_exponent
+
+    def _switched_exchange(self) -> bool:
+        """True when the exchange depends on the dense switch s (a_R, p_R or q_R > 0)."""
+        return (self.rotation_heating != 0.0 or self.exchange_switch != 0.0
+                or self.caged_exchange != 0.0)
 
     def uses_alignment(self, aspect_ratio: float) -> bool:
         """True when F depends on the orientation tensor (through S)."""
@@ -160,7 +188,7 @@ class EnergyClosure:
         g = nu * radial_distribution(nu, nu_c)
         dg = radial_distribution(nu, nu_c) + nu * radial_distribution_derivative(nu, nu_c)
         shape = self.excess * abs(aspect_ratio) ** self.shape_exponent
-        cage = self.cage_damping * abs(aspect_ratio)
+        cage = self._cage(aspect_ratio)
         damping = 1.0 / (1.0 + self.density_damping * g + (cage * g) ** CAGE_POWER)
         orient = 1.0 - self.alignment_damping * s
         excess = shape * orient * damping
@@ -168,7 +196,7 @@ class EnergyClosure:
             CAGE_POWER - 1.0)) * dg
         exchange, d_exchange = self._exchange_slope(aspect_ratio, g)
         d_factor = -excess * d_denominator * damping
-        if self.rotation_heating != 0.0 or self.exchange_switch != 0.0:
+        if self._switched_exchange():
             d_factor = d_factor + d_exchange * dg
         return (1.0 + excess + exchange, d_factor,
                 -shape * self.alignment_damping * damping + 0.0 * nu)
@@ -206,7 +234,9 @@ class EnergyClosure:
                 f"b_G={self.density_damping:g}, b_S={self.alignment_damping:g}, "
                 f"c_R={self.exchange:g}, b_C={self.cage_damping:g}, "
                 f"k_R={self.exchange_exponent:g}, a_R={self.rotation_heating:g}, "
-                f"p_R={self.exchange_switch:g}, e={self.restitution})")
+                f"p_R={self.exchange_switch:g}, q_R={self.caged_exchange:g}, "
+                f"m_C={self.cage_exponent:g}, "
+                f"e={self.restitution})")
 
 
 SPHERE = EnergyClosure()
@@ -214,7 +244,8 @@ SPHERE = EnergyClosure()
 
 def closure_problem(value) -> str | None:
     """Why a value of the case key ``temperature.dissipation`` ("sphere" or
-    [c, k, b_G, b_S, c_R, b_C, k_R, a_R, p_R], trailing ones optional) is invalid, or None."""
+    [c, k, b_G, b_S, c_R, b_C, k_R, a_R, p_R, q_R, m_C], trailing ones optional) is invalid,
+    or None."""
     names = list(PARAMETERS)
     listed = "[" + ", ".join(names) + "]"
     if not isinstance(value, list):
@@ -224,7 +255,7 @@ def closure_problem(value) -> str | None:
         return f"must be a list of 1 to {len(names)} numbers {listed}"
     for name, v in zip(names, value, strict=False):
         _, low, high = PARAMETERS[name]
-        positive = name in ("k", "k_R")
+        positive = name in ("k", "k_R", "m_C")
         if v < low or (positive and v == 0.0) or (high is not None and v > high):
             span = (f"[{low:g}, {high:g}]" if high is not None else
                     "(0, inf)" if positive else f"[{low:g}, inf)")

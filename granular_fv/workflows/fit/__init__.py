@@ -10,7 +10,7 @@ A'_yy)]``, with the A of the fitted Eq. 10 and eta of Eq. 3 (closures).
 
 With ``--dissipation shape`` the energy closure of non-spherical grains
 (docs/physics.md section 4) is calibrated too: with phi, psi and alpha held, its
-parameters [c, k, b_G, b_S, c_R, b_C, k_R, a_R, p_R] are fitted so that the steady
+parameters [c, k, b_G, b_S, c_R, b_C, k_R, a_R, p_R, q_R, m_C] are fitted so that the steady
 homogeneous flow in *balance* mode (T* from the energy balance) reproduces the measured T*
 (:mod:`~granular_fv.workflows.fit.energy`).
 

@@ -1,16 +1,16 @@
 """Calibration of the energy closure of non-spherical grains from the measured T*.
 
 With phi, psi (fitted with the measured T*) and alpha (Eq. 11) held, the parameters
-[c, k, b_G, b_S, c_R, b_C, k_R, a_R, p_R] of the dissipation factor (docs/physics.md section 4,
-:mod:`granular_fv.physics.energy_closure`) are fitted so that the steady homogeneous
+[c, k, b_G, b_S, c_R, b_C, k_R, a_R, p_R, q_R, m_C] of the dissipation factor (docs/physics.md
+section 4, :mod:`granular_fv.physics.energy_closure`) are fitted so that the steady homogeneous
 shear flow in *balance* mode (T* from the energy balance, no measured T) reproduces the
 measured T*: least squares of ``ln(T*_model / T*) / sigma`` with sigma the relative
 error of T* (``Tstar_err / Tstar``, or the default scale); each row's closure has that
 row's e_n (the exchange term's e).  b_S (alignment damping), b_C (the dense-limit switch),
-k_R (the exchange's growth with |r_g|), a_R (the rotations' heating by the exchange) and p_R
-(the share of the switch that hinders the exchange) are held unless freed
-(:data:`HELD_BY_DEFAULT`),
-and k, b_G, b_C, c_R when the rows cannot determine them (:func:`automatically_held`); any
+k_R (the exchange's growth with |r_g|), a_R (the rotations' heating by the exchange), p_R
+(the share of the switch that hinders the exchange), q_R (the share of the exchange that
+only caged grains lose) and m_C (the power of |r_g| in the switch's group) are held unless
+freed (:data:`HELD_BY_DEFAULT`), and k, b_G, b_C, c_R when the rows cannot determine them (:func:`automatically_held`); any
 parameter can be held with ``fixed``.
 """
 
@@ -31,20 +31,22 @@ from granular_fv.workflows.fit.diagnostics import (
 )
 from granular_fv.workflows.fit.model import balance_predictions
 
-#: Start values of the fit of [c, k, b_G, b_S, c_R, b_C, k_R, a_R, p_R] (bounds:
+#: Start values of the fit of [c, k, b_G, b_S, c_R, b_C, k_R, a_R, p_R, q_R, m_C] (bounds:
 #: PARAMETER_BOUNDS).
 ENERGY_START = {"c": 5.0, "k": 2.0, "b_G": 0.1, "b_S": 0.0, "c_R": 0.02, "b_C": 0.5,
-                "k_R": 2.0, "a_R": 0.05, "p_R": 0.0}
+                "k_R": 2.0, "a_R": 0.05, "p_R": 0.0, "q_R": 1.0, "m_C": 1.0}
 #: Held unless freed (``free``): the data rarely separate alignment from density, the
 #: dense-limit switch from the gradual fading, the exchange's growth with |r_g| from that
 #: of the (1 - e^2) excess (k_R = 2, near spheres), and the rotations' share of the exchange
-#: from its size (a_R = p_R = 0: cold rotations, the switch on the (1 - e^2) excess only).
-HELD_BY_DEFAULT = {"b_S": 0.0, "b_C": 0.0, "k_R": 2.0, "a_R": 0.0, "p_R": 0.0}
+#: from its size (a_R = p_R = 0: cold rotations, the switch on the (1 - e^2) excess only),
+#: the exchange of caged grains (q_R = 0) and the switch's group b_C |r_g| G (m_C = 1).
+HELD_BY_DEFAULT = {"b_S": 0.0, "b_C": 0.0, "k_R": 2.0, "a_R": 0.0, "p_R": 0.0, "q_R": 0.0,
+                   "m_C": 1.0}
 #: The values the warnings suggest holding a parameter at (k = 2: the small-|r_g| law;
-#: b_G = b_S = b_C = 0: no damping; c_R = 0: no rotational exchange; a_R = p_R = 0: cold
-#: rotations).
+#: b_G = b_S = b_C = 0: no damping; c_R = 0: no rotational exchange; a_R = p_R = q_R = 0: cold
+#: rotations; m_C = 1).
 HOLD_AT = {"c": 5.0, "k": 2.0, "b_G": 0.0, "b_S": 0.0, "c_R": 0.0, "b_C": 0.0, "k_R": 2.0,
-           "a_R": 0.0, "p_R": 0.0}
+           "a_R": 0.0, "p_R": 0.0, "q_R": 0.0, "m_C": 1.0}
 
 
 def _rows(mask) -> str:

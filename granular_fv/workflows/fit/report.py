@@ -127,9 +127,9 @@ def parameters_toml(result: FitResult, source: str = "") -> str:
         values = [result[k].value for k in ENERGY_NAMES]
         unknown = [k for k in ENERGY_NAMES if not result[k].determined]
         lines += ["", "[temperature]", "# Gamma times F = 1 + c |r_g|^k (1 - b_S S)/(1 + b_G "
-                  "G + (b_C |r_g| G)^4)",
-                  "#   + c_R |r_g|^k_R (1 + e)^2 s^p_R/(1 - e^2 + a_R (1 + e)^2 s), "
-                  "s = 1/(1 + (b_C |r_g| G)^4), G = nu g0",
+                  "G + (b_C |r_g|^m_C G)^4)",
+                  "#   + c_R |r_g|^k_R (1 + e)^2 s^p_R (1 - q_R s)/(1 - e^2 + a_R (1 + e)^2 s), "
+                  "s = 1/(1 + (b_C |r_g|^m_C G)^4), G = nu g0",
                   "# (docs/physics.md section 4)",
                   "# " + ", ".join(repr(result[k]) for k in ENERGY_NAMES)]
         line = f"dissipation = {_toml_value(values)}  # [{', '.join(ENERGY_NAMES)}]"
