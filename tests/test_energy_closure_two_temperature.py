@@ -4,7 +4,8 @@ F = 1 + c |r_g|^k (...) + c_R |r_g|^k_R (1 + e)^2 s^p_R / (1 - e^2 + a_R (1 + e)
 s = 1/(1 + (b_C |r_g| G)^4) (docs/physics.md section 4, "Two temperatures"): checked against
 the steady two-temperature balance solved as a linear system, a hand value, the limits
 a_R -> 0 (cold rotations) and e -> 1 (equipartition), Richardson differences of its slope in
-nu, the sphere limit, the case keys, a steady homogeneous case, and the calibration on the
+nu, the share q_R lost by caged grains only (two populations of the same balance) with the
+switch's group b_C |r_g|^m_C G, the sphere limit, the case keys, a steady homogeneous case, and the calibration on the
 shared rows (in sample; leave-one-out is the slow check).
 """
 
@@ -14,6 +15,8 @@ import numpy as np
 import pandas as pd
 import pytest
 from helpers import CASES, ROOT, cli_inprocess
+
+from scipy.optimize import brentq
 
 from granular_fv import load_case
 from granular_fv.io.case import CaseError
@@ -105,6 +108,66 @@ def test_exchange_slope_against_differences(nu, p_r):
     """dF/dnu with both excesses and the switch on the exchange, 1e-8 relative."""
     closure = EnergyClosure("shape", 1.1, 0.3, 0.0, 0.0, 0.4, 0.69, 4.0, 0.05, p_r,
                             restitution=0.95)
+    _, slope, _ = closure.factor_slopes(nu, 0.5)
+    h = 1e-3 * min(abs(nu - 0.4), 0.05)
+    assert slope == pytest.approx(richardson(lambda x: closure.factor(x, 0.5), nu, h),
+                                  rel=1e-8)
+
+
+def caged(c_r, k_r, b_c, q_r, m_c, e, a_r=0.0, p_r=0.0):
+    return EnergyClosure("shape", 0.0, 2.0, 0.0, 0.0, c_r, b_c, k_r, a_r, p_r, q_r, m_c,
+                         restitution=e)
+
+
+@pytest.mark.parametrize("e", [0.6, 0.95])
+def test_caged_exchange_is_two_populations(e):
+    """q_R = 1: a share s of the collisions between free grains, whose rotations lose nothing
+    of their own and give the exchange back (D_r -> 0), a share 1 - s between caged grains,
+    whose rotations lose all of it (D_r -> infinity): the steady two-temperature balance of
+    each population, weighted by its share, is the closure's term (1e-7: the two limits are
+    taken at D_r/X = 1e-9 and 1e9)."""
+    c_r, k_r, b_c, r_g = 0.2, 3.0, 2.3, 0.5
+    x0 = c_r * r_g**k_r
+    for nu in (0.3, 0.45, 0.55):
+        g = nu * closures.radial_distribution(nu)
+        s = 1 / (1 + (b_c * r_g**2 * g) ** CAGE_POWER)
+        free = two_temperature_excess(x0, 1e-9 * x0, 1.0, 0.0, e)
+        locked = two_temperature_excess(x0, 1e9 * x0, 1.0, 0.0, e)
+        expected = s * free + (1 - s) * locked
+        assert caged(c_r, k_r, b_c, 1.0, 2.0, e).factor(nu, r_g) - 1 == pytest.approx(
+            expected, rel=1e-7)
+
+
+def test_caged_exchange_by_hand():
+    """r_g = 0.5, b_C = 2, m_C = 2 at G = 2 (b_C |r_g|^2 G = 1, s = 1/2), e = 0.6:
+    0.2 * 0.5^3 * 4 * (1 - 0.5 s) = 0.075 with q_R = 0.5; and with a_R = 0.25, p_R = 1:
+    0.2 * 0.5^3 * 2.56 * 0.5 * 0.75 / (0.64 + 0.25 * 2.56 * 0.5) = 0.025."""
+    nu = brentq(lambda x: x * closures.radial_distribution(x) - 2.0, 0.2, 0.6)
+    assert caged(0.2, 3.0, 2.0, 0.5, 2.0, 0.6).factor(nu, 0.5) - 1 == pytest.approx(
+        0.075, rel=1e-12)
+    assert caged(0.2, 3.0, 2.0, 0.5, 2.0, 0.6, 0.25, 1.0).factor(nu, 0.5) - 1 == \
+        pytest.approx(0.025, rel=1e-12)
+    assert caged(0.2, 3.0, 2.0, 1.0, 2.0, 0.6).factor(1e-9, 0.5) - 1 < 1e-30  # dilute: none
+
+
+def test_caged_exchange_defaults_are_the_closure_without_them():
+    """q_R = 0 and m_C = 1, given or not, leave F and its slopes the same, bit for bit;
+    spheres stay the sphere closure."""
+    nu, r_g = np.array([0.3, 0.45, 0.55]), 0.5
+    plain = EnergyClosure("shape", 2.0, 1.5, 0.1, 0.0, 0.3, 0.7, 4.0, 0.05, 0.5,
+                          restitution=0.6)
+    given = EnergyClosure("shape", 2.0, 1.5, 0.1, 0.0, 0.3, 0.7, 4.0, 0.05, 0.5, 0.0, 1.0,
+                          restitution=0.6)
+    assert np.array_equal(plain.factor_slopes(nu, r_g), given.factor_slopes(nu, r_g))
+    assert caged(0.2, 3.0, 2.0, 1.0, 2.0, 0.6).is_sphere(0.0)
+
+
+@pytest.mark.parametrize("q_r, a_r, p_r", [(1.0, 0.0, 0.0), (0.5, 0.05, 0.4)])
+@pytest.mark.parametrize("nu", [0.3, 0.41, 0.55])
+def test_caged_exchange_slope_against_differences(nu, q_r, a_r, p_r):
+    """dF/dnu with both excesses, the caged share and m_C = 2, 1e-8 relative."""
+    closure = EnergyClosure("shape", 3.9, 1.3, 0.0, 0.0, 0.2, 2.26, 3.0, a_r, p_r, q_r, 2.0,
+                            restitution=0.6)
     _, slope, _ = closure.factor_slopes(nu, 0.5)
     h = 1e-3 * min(abs(nu - 0.4), 0.05)
     assert slope == pytest.approx(richardson(lambda x: closure.factor(x, 0.5), nu, h),

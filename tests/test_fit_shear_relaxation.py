@@ -1,5 +1,6 @@
 """chi, the mean shear's kicks in the relaxation of Eq. 10, as a parameter of the letter form
-of ``granular-fv fit`` (docs/physics.md section 5)."""
+of ``granular-fv fit`` (docs/physics.md section 5), and the calibrations on the shared rows that
+use it (section 4)."""
 
 import json
 import tomllib
@@ -123,6 +124,51 @@ def test_calibration_with_chi_leave_one_out(tmp_path):
     that predicts it): T* within 15 % and S within 0.06 (the issue's leave-one-out
     targets)."""
     out = calibrate(tmp_path / "loo", "--loo", "--no-loro")
+    loo = pd.read_csv(out / "leave_one_out.csv")
+    assert len(loo) == 10 and "failed" not in loo
+    assert np.max(np.abs(loo["Tstar_balance_error"])) < 0.15
+    assert np.max(np.abs(loo["S_balance_error"])) < 0.06
+
+
+#: The calibration of docs/physics.md section 4 that meets the three lines: the exchange
+#: lost by caged grains only (q_R = 1) with the switch's group b_C |r_g|^2 G (m_C = 2), the
+#: exchange growing as |r_g|^3, the additive kicks at the Smoluchowski chi and psi's factor
+#: b4 (1 - e^2) (fitted on two restitutions, held at 0 on one); c_R, b_C and the caging freed.
+CAGED = dict(fix="a1_prolate=0.75,a4_prolate=0.05,b_G=0,k_R=3,q_R=1,m_C=2,"
+                 f"chi={float(SMOLUCHOWSKI_CHI)!r}", free="b_C,c_R,cage")
+
+
+def calibrate_caged(out, *extra):
+    return calibrate(out, "--shear-relaxation", "additive", *extra, **CAGED)
+
+
+def test_caged_exchange_calibration_meets_the_in_sample_targets(tmp_path):
+    """On all ten rows, balance mode: T* within 10 %, S within 0.05, theta within 3 deg."""
+    out = calibrate_caged(tmp_path / "fit", "--no-loo", "--no-loro")
+    rows = pd.read_csv(out / "rows.csv")
+    assert len(rows) == 10
+    assert np.max(np.abs(rows["Tstar_balance_residual"])) < 0.10
+    assert np.max(np.abs(rows["S_balance_residual"])) < 0.05
+    assert np.max(np.abs(rows["theta_balance_residual"])) < 3.0
+    case = tomllib.loads((out / "parameters.toml").read_text())["temperature"]
+    assert case["dissipation"][9:] == [1.0, 2.0]  # q_R, m_C into a case
+
+
+def test_caged_exchange_predicts_across_restitution(tmp_path):
+    """The same command fitted on the e = 0.95 rows alone (leave-one-restitution-out: b4 is
+    held at 0 there, c_R, b_C, c, k are fitted) predicts T* at every e = 0.6 row within 25 %;
+    the e = 0.6 rows are never in the fit that predicts them."""
+    out = calibrate_caged(tmp_path / "loro", "--no-loo", "--loro")
+    loro = pd.read_csv(out / "leave_restitution_out.csv")
+    predicted = loro[loro["e_n"] == 0.6]
+    assert len(predicted) == 4 and predicted["Tstar_balance_error"].notna().all()
+    assert np.max(np.abs(predicted["Tstar_balance_error"])) < 0.25
+
+
+def test_caged_exchange_leave_one_out(tmp_path):
+    """Each row predicted by the calibration on the other nine: T* within 15 %, S within
+    0.06 (ten refits, about 7 s: the one check of this line for this calibration)."""
+    out = calibrate_caged(tmp_path / "loo", "--loo", "--no-loro")
     loo = pd.read_csv(out / "leave_one_out.csv")
     assert len(loo) == 10 and "failed" not in loo
     assert np.max(np.abs(loo["Tstar_balance_error"])) < 0.15
