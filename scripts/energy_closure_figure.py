@@ -24,13 +24,13 @@ linear in ln nu).  Writes docs/figures/energy_closure.png and prints the per-row
 Across restitution (docs/figures/energy_closure_restitution.png): T*, S and theta against nu
 for the rods of both shared data files (e_n = 0.95 and 0.6), the measurements, the product
 calibrated on all ten rows in one command (``granular-fv fit tests/data/dem_rods_shear.csv
-tests/data/dem_rods_shear_e06.csv --form letter --dissipation shape --fix
-a1_prolate=0.75,a4_prolate=0.05,b_G=0,k_R=4,b4=0 --free b_C,a_R,chi,cage``: the mean shear's
-kicks chi in the relaxation in place of psi's restitution factor, and phi's caging) in balance
-mode (solid), the same phi, psi, alpha with the sphere closure in balance mode (dotted), and at
-e_n = 0.6 the prediction of the two-temperature closure with a_R = 1, p_R = 1 and the
-Smoluchowski chi = 1/(3 pi^(1/2)) of the additive kicks calibrated on the e_n = 0.95 rows alone
-(dashed).  Runs in about 30 s.
+tests/data/dem_rods_shear_e06.csv --form letter --dissipation shape --shear-relaxation
+additive --fix a1_prolate=0.75,a4_prolate=0.05,b_G=0,k_R=3,q_R=1,m_C=2,chi=0.188063 --free
+b_C,c_R,cage``: the exchange lost by caged rods only, the Smoluchowski kicks and psi's
+restitution factor, and phi's caging) in balance mode (solid), the same phi, psi, alpha with
+the sphere closure in balance mode (dotted), and at e_n = 0.6 the prediction of the same
+calibration made on the e_n = 0.95 rows alone (dashed: its leave-one-restitution-out fit).
+Runs in about 30 s.
 """
 
 from __future__ import annotations
@@ -61,14 +61,13 @@ OUT = ROOT / "docs" / "figures" / "energy_closure.png"
 OUT_RESTITUTION = ROOT / "docs" / "figures" / "energy_closure_restitution.png"
 #: The calibration across restitution (docs/physics.md section 4): the letter form's a1, a4
 #: held at the caption's values (two shapes fix two a's), the gradual density fading of the
-#: closure off (b_G = 0: the dense-limit switch b_C carries it), the exchange as |r_g|^4.
-LETTER_FIXED = {"a1_prolate": 0.75, "a4_prolate": 0.05, "b_G": 0.0, "k_R": 4.0, "b4": 0.0}
-#: The two-temperature closure whose e-dependence is fixed before any fit (a_R = 1, the
-#: frictionless rods' ratio of exchange to rotational loss for small lever arms; p_R = 1, the
-#: dense switch hinders the exchange) and the additive kicks with the Smoluchowski chi of the
-#: collision frequency: calibrated on one restitution, it predicts the other.
-TRANSFER_FIXED = {"a1_prolate": 0.75, "a4_prolate": 0.05, "b_G": 0.0, "c": 0.0, "k": 2.0,
-                  "a_R": 1.0, "p_R": 1.0, "b4": 0.0, "chi": float(SMOLUCHOWSKI_CHI)}
+#: closure off (b_G = 0: the dense switch carries it), the exchange lost by caged rods only
+#: (q_R = 1) with the switch's group b_C |r_g|^2 G (m_C = 2), the exchange as |r_g|^3, and the
+#: additive kicks at the Smoluchowski chi of the collision frequency.
+LETTER_FIXED = {"a1_prolate": 0.75, "a4_prolate": 0.05, "b_G": 0.0, "k_R": 3.0, "q_R": 1.0,
+                "m_C": 2.0, "chi": float(SMOLUCHOWSKI_CHI)}
+LETTER_OPTIONS = dict(form="letter", fixed=LETTER_FIXED, dissipation="shape",
+                      free=("b_C", "c_R", "cage"), shear_relaxation="additive", quiet=True)
 NU_C = 0.67
 COLOURS = {1 / 3: "tab:blue", 0.5: "tab:red"}
 PANELS = (("Tstar", "T* = T/(d gamma_dot)^2"), ("S", "S"), ("theta", "theta [deg]"),
@@ -142,13 +141,9 @@ def main() -> None:
 def restitution_figure() -> None:
     """T*, S, theta against nu at both restitutions: data, calibrated product, sphere."""
     data = read_tables([DATA, DATA_E06], NU_C)
-    result = fit_measurements(data, form="letter", fixed=LETTER_FIXED, dissipation="shape",
-                              free=("b_C", "a_R", "chi", "cage"), quiet=True)
+    result = fit_measurements(data, **LETTER_OPTIONS)
     alpha, orientation, closure = result.alpha, result.orientation, result.closure
-    transfer = fit_measurements(data[data["e_n"] == 0.95], form="letter",
-                                fixed=TRANSFER_FIXED, dissipation="shape",
-                                free=("b_C", "c_R", "k_R", "cage"), quiet=True,
-                                shear_relaxation="additive")
+    transfer = fit_measurements(data[data["e_n"] == 0.95], **LETTER_OPTIONS)
     nus = np.linspace(0.28, 0.52, 13)
     fig, axes = plt.subplots(1, 3, figsize=(13.0, 4.2), constrained_layout=True)
     markers = {0.95: "s", 0.6: "^"}
@@ -179,8 +174,8 @@ def restitution_figure() -> None:
     handles = [plt.Line2D([], [], ls=s, color="k") for s in ("-", ":", "--")]
     axes[0].legend(handles, ["calibrated product (balance mode)",
                              "calibrated phi, psi, alpha; sphere closure (balance)",
-                             "e_n = 0.6 predicted from the e_n = 0.95 rows (a_R = 1, "
-                             "additive chi = 1/(3 pi^1/2))"],
+                             "e_n = 0.6 predicted by the same calibration on the "
+                             "e_n = 0.95 rows alone"],
                    fontsize=7, loc="lower left")
     axes[1].legend(fontsize=7, loc="upper left")
     fig.suptitle("Rods in homogeneous shear at e_n = 0.95 and 0.6: one calibration on all "
