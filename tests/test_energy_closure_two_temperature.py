@@ -5,8 +5,8 @@ s = 1/(1 + (b_C |r_g| G)^4) (docs/physics.md section 4, "Two temperatures"): che
 the steady two-temperature balance solved as a linear system, a hand value, the limits
 a_R -> 0 (cold rotations) and e -> 1 (equipartition), Richardson differences of its slope in
 nu, the share q_R lost by caged grains only (two populations of the same balance) with the
-switch's group b_C |r_g|^m_C G, the sphere limit, the case keys, a steady homogeneous case, and the calibration on the
-shared rows (in sample; leave-one-out is the slow check).
+switch's group b_C |r_g|^m_C G, the sphere limit, the case keys, a steady homogeneous case,
+and the calibration on the shared rows (in sample; leave-one-out is the slow check).
 """
 
 import json
@@ -15,7 +15,6 @@ import numpy as np
 import pandas as pd
 import pytest
 from helpers import CASES, ROOT, cli_inprocess
-
 from scipy.optimize import brentq
 
 from granular_fv import load_case

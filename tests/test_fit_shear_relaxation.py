@@ -86,16 +86,22 @@ def calibrate(out, *extra, fix=FIX, free=FREE):
     return out
 
 
-def test_calibration_with_chi_meets_the_in_sample_targets(tmp_path):
-    """On all ten rows, balance mode: T* within 10 %, S within 0.05 and theta within 3 deg
-    (the issue's in-sample targets); the parameters file carries chi and the caging into
-    a case."""
-    out = calibrate(tmp_path / "fit", "--no-loo", "--no-loro")
+def assert_in_sample_targets(out):
+    """The issue's in-sample lines on the ten rows, balance mode: T* within 10 %, S within
+    0.05, theta within 3 deg."""
     rows = pd.read_csv(out / "rows.csv")
     assert len(rows) == 10
     assert np.max(np.abs(rows["Tstar_balance_residual"])) < 0.10
     assert np.max(np.abs(rows["S_balance_residual"])) < 0.05
     assert np.max(np.abs(rows["theta_balance_residual"])) < 3.0
+
+
+def test_calibration_with_chi_meets_the_in_sample_targets(tmp_path):
+    """On all ten rows, balance mode: T* within 10 %, S within 0.05 and theta within 3 deg
+    (the issue's in-sample targets); the parameters file carries chi and the caging into
+    a case."""
+    out = calibrate(tmp_path / "fit", "--no-loo", "--no-loro")
+    assert_in_sample_targets(out)
     fitted = json.loads((out / "parameters.json").read_text())["parameters"]
     assert fitted["chi"]["value"] > 0.0 and not fitted["chi"]["fixed"]
     case = tomllib.loads((out / "parameters.toml").read_text())["orientation"]
@@ -145,11 +151,7 @@ def calibrate_caged(out, *extra):
 def test_caged_exchange_calibration_meets_the_in_sample_targets(tmp_path):
     """On all ten rows, balance mode: T* within 10 %, S within 0.05, theta within 3 deg."""
     out = calibrate_caged(tmp_path / "fit", "--no-loo", "--no-loro")
-    rows = pd.read_csv(out / "rows.csv")
-    assert len(rows) == 10
-    assert np.max(np.abs(rows["Tstar_balance_residual"])) < 0.10
-    assert np.max(np.abs(rows["S_balance_residual"])) < 0.05
-    assert np.max(np.abs(rows["theta_balance_residual"])) < 3.0
+    assert_in_sample_targets(out)
     case = tomllib.loads((out / "parameters.toml").read_text())["temperature"]
     assert case["dissipation"][9:] == [1.0, 2.0]  # q_R, m_C into a case
 

@@ -10,8 +10,8 @@ row's e_n (the exchange term's e).  b_S (alignment damping), b_C (the dense-limi
 k_R (the exchange's growth with |r_g|), a_R (the rotations' heating by the exchange), p_R
 (the share of the switch that hinders the exchange), q_R (the share of the exchange that
 only caged grains lose) and m_C (the power of |r_g| in the switch's group) are held unless
-freed (:data:`HELD_BY_DEFAULT`), and k, b_G, b_C, c_R when the rows cannot determine them (:func:`automatically_held`); any
-parameter can be held with ``fixed``.
+freed (:data:`HELD_BY_DEFAULT`), and k, b_G, b_C, c_R when the rows cannot determine them
+(:func:`automatically_held`); any parameter can be held with ``fixed``.
 """
 
 from __future__ import annotations
