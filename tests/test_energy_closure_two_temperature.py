@@ -189,6 +189,12 @@ def test_case_keys_of_the_two_temperature_exchange():
     case = load_case(base, {"temperature.dissipation": values})
     assert case.energy_closure_model() == EnergyClosure(
         "shape", *values, restitution=case.material.restitution)
+    caged_values = values[:7] + [0.0, 0.0, 1.0, 2.0]  # q_R = 1, m_C = 2
+    case = load_case(base, {"temperature.dissipation": caged_values})
+    assert case.energy_closure_model() == EnergyClosure(
+        "shape", *caged_values, restitution=case.material.restitution)
+    assert case.energy_closure_model().caged_exchange == 1.0
+    assert case.energy_closure_model().cage_exponent == 2.0
     for bad, why in ((values[:7] + [-0.1], "a_R = -0.1 must be in [0, inf)"),
                      (values[:8] + [1.5], "p_R = 1.5 must be in [0, 1]"),
                      (values + [1.0, 1.0, 1.0], "1 to 11 numbers")):
