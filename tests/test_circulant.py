@@ -162,3 +162,15 @@ def test_steps_agree_with_the_factorisation_within_the_sweep_tolerance(approxima
         assert solver_a.factorisations == 0 and solver_a.approximations >= 1
     tolerance = problem.case.solver.sweep_tol
     assert np.max(np.abs(a - b) / scales[:, None]) <= 2 * tolerance
+
+
+def test_a_matrix_reaching_two_cells_along_y_is_factorised_directly():
+    n = NF * NY * NX
+    far = scipy.sparse.diags([np.full(n, 4.0), np.full(n - 2 * NX, 1.0)], [0, 2 * NX]).tocsr()
+    with pytest.raises(RuntimeError, match="along y"):
+        XCirculant(NF, NY, NX).factorise(far)
+    b = np.ones(n)
+    solver = ReusedFactorisation(approximation=XCirculant(NF, NY, NX))
+    x = solver.solve(far, b)
+    assert solver.approximations == 0 and solver.factorisations == 1
+    assert np.linalg.norm(far @ x - b) <= KRYLOV_TOLERANCE * np.linalg.norm(b)

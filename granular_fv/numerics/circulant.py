@@ -4,7 +4,8 @@ On an x-periodic mesh (``fipy.PeriodicGrid2DLeftRight``, flat cell index j nx + 
 matrix whose coefficients do not depend on x is block circulant along x: the coupling of
 cell (j, i) to cell (j', i + delta) is the same block for every column i.  A real FFT along
 x then splits the system into nx/2 + 1 independent column systems, one per wavenumber k,
-each banded along y; their LU factorisations cost O(nx ny) and so do their solves.
+each block tridiagonal along y; their block LU factorisations cost O(nx ny), and so do
+their solves.
 
 For a matrix that does depend on x, the block circulant matrix nearest to it in the
 Frobenius norm has, on every wrapped diagonal delta, the mean of the matrix's blocks along
@@ -22,7 +23,6 @@ Unknowns are in FiPy's order, field f then cell: unknown f (nx ny) + j nx + i.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg.lapack as lapack
 import scipy.sparse
 
 
@@ -33,7 +33,6 @@ class XCirculant:
     def __init__(self, n_fields: int, ny: int, nx: int):
         self.n_fields, self.ny, self.nx = n_fields, ny, nx
         self.wavenumbers = nx // 2 + 1  # those of a real FFT along x
-        self._bands = {}  # the band layout for each reach along y
 
     def diagonal_means(self, matrix) -> tuple[np.ndarray, int, int]:
         """The blocks of ``matrix`` averaged along each wrapped x-diagonal, B[j, a, d, f, g]
@@ -57,45 +56,48 @@ class XCirculant:
         means = np.bincount(key, weights=entries.data, minlength=ny * na * nd * nf * nf)
         return means.reshape(ny, na, nd, nf, nf) / nx, wy, wx
 
-    def _band(self, wy: int):
-        """(kl, where the blocks' entries go in LAPACK's band storage, which blocks exist)
-        for the column systems, unknowns ordered cell-major along y: j nf + f."""
-        if wy not in self._bands:
-            nf, ny = self.n_fields, self.ny
-            kl = wy * nf + nf - 1
-            j, a, f, g = np.meshgrid(np.arange(ny), np.arange(2 * wy + 1), np.arange(nf),
-                                     np.arange(nf), indexing="ij")
-            neighbour = j + a - wy
-            inside = ((neighbour >= 0) & (neighbour < ny)).ravel()
-            row, col = (j * nf + f).ravel()[inside], (neighbour * nf + g).ravel()[inside]
-            self._bands[wy] = (kl, (2 * kl + row - col) * (ny * nf) + col, inside)
-        return self._bands[wy]
-
     def factorise(self, matrix):
-        """The solve x = C^-1 b of the x-average C of ``matrix``; RuntimeError where one of
-        its column systems is singular."""
+        """The solve x = C^-1 b of the x-average C of ``matrix``; RuntimeError where C is
+        singular, or where the matrix reaches further than one cell along y.
+
+        Each wavenumber's column system is block tridiagonal along y (blocks of nf x nf:
+        cell j's coupling to j - 1, j, j + 1); all of them are factorised at once by block
+        elimination along y (the block Thomas algorithm: D'_0 = D_0,
+        D'_j = D_j - L_j D'_{j-1}^-1 U_{j-1}, each D'_j inverted with partial pivoting).
+        The elimination does not pivot between blocks; a block it cannot invert makes C
+        singular here, and an inaccurate one only slows the GMRES it preconditions."""
         means, wy, wx = self.diagonal_means(matrix)
-        kl, position, inside = self._band(wy)
-        n = self.ny * self.n_fields
+        if wy > 1:
+            raise RuntimeError(f"the matrix reaches {wy} cells along y; the x-average is "
+                               "factorised for neighbours along y only")
+        if wy == 0:  # no coupling along y: the blocks of every cell alone
+            means = np.concatenate([np.zeros_like(means), means, np.zeros_like(means)], axis=1)
         offsets = np.arange(-wx, wx + 1)
-        factors = []
-        for k in range(self.wavenumbers):
-            phase = np.exp(2j * np.pi * k * offsets / self.nx)
-            symbol = np.einsum("d,jadfg->jafg", phase, means)  # sum_d B_d e^{2 pi i k d/nx}
-            band = np.zeros((3 * kl + 1, n), complex)  # kl rows above for LAPACK's fill-in
-            band.ravel()[position] = symbol.ravel()[inside]
-            lu, pivots, info = lapack.zgbtrf(band, kl, kl, overwrite_ab=True)
-            if info != 0:
-                raise RuntimeError(f"the x-averaged system is singular at wavenumber {k}")
-            factors.append((lu, pivots))
-        nf, ny, nx, nk = self.n_fields, self.ny, self.nx, self.wavenumbers
+        phase = np.exp(2j * np.pi * np.outer(np.arange(self.wavenumbers), offsets) / self.nx)
+        # the symbol sum_d B_d e^{2 pi i k d / nx} of each block: (ny, 3, nk, nf, nf)
+        symbol = np.einsum("kd,jadfg->jakfg", phase, means)
+        lower, diagonal, upper = symbol[:, 0], symbol[:, 1], symbol[:, 2]
+        inverse = np.empty_like(diagonal)  # (D'_j)^-1
+        ahead = np.empty_like(diagonal)  # (D'_j)^-1 U_j
+        try:
+            for j in range(self.ny):
+                pivot = diagonal[j] - lower[j] @ ahead[j - 1] if j else diagonal[0]
+                inverse[j] = np.linalg.inv(pivot)
+                ahead[j] = inverse[j] @ upper[j]
+        except np.linalg.LinAlgError as err:
+            raise RuntimeError(f"the x-averaged system is singular ({err})") from err
+        if not np.all(np.isfinite(inverse)):
+            raise RuntimeError("the x-averaged system is singular (non-finite inverse)")
+        nf, ny, nx = self.n_fields, self.ny, self.nx
 
         def solve(b):
-            transformed = np.fft.rfft(np.reshape(b, (nf, ny, nx)), axis=2)
-            columns = np.ascontiguousarray(transformed.transpose(2, 1, 0)).reshape(nk, n)
-            for k, (lu, pivots) in enumerate(factors):
-                columns[k], _ = lapack.zgbtrs(lu, kl, kl, columns[k], pivots, overwrite_b=True)
-            transformed = columns.reshape(nk, ny, nf).transpose(2, 1, 0)
-            return np.fft.irfft(transformed, n=nx, axis=2).ravel()
+            rows = np.fft.rfft(np.reshape(b, (nf, ny, nx)), axis=2).transpose(1, 2, 0)[..., None]
+            x = np.empty_like(rows)  # (ny, nk, nf, 1)
+            x[0] = inverse[0] @ rows[0]
+            for j in range(1, ny):
+                x[j] = inverse[j] @ (rows[j] - lower[j] @ x[j - 1])
+            for j in range(ny - 2, -1, -1):
+                x[j] -= ahead[j] @ x[j + 1]
+            return np.fft.irfft(x[..., 0].transpose(2, 0, 1), n=nx, axis=2).ravel()
 
         return solve

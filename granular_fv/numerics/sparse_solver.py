@@ -53,7 +53,8 @@ FACTORISATION_COST = 25
 #: factorises in O(N^1.5) and solves in O(N log N), a ratio growing about as N^(1/2).
 COST_CELLS = 64 * 64
 #: The x-averaged approximation's cost in its own solves: building it and one solve both
-#: grow as the cells (one banded LU per wavenumber; 13-15 solves at 64^2 to 256^2).
+#: grow as the cells (one block LU per wavenumber; CPU time 16 solves at 64^2 and 128^2,
+#: 25 at 256^2: docs/numerics.md, "2D meshes").
 APPROXIMATION_COST = 15
 
 
