@@ -4,7 +4,8 @@ The histories are exact functions of time: linear and exponential growth (accele
 exponential approaches to steady flow with time constants of 0.5, 1 and 2 windows (no
 status: their acceleration decays geometrically), a persistent deceleration, a layer that
 jams or stops (stopping) and a dense layer that starts within JAM_MARGIN of nu_c and settles
-(no status).
+(no status); above the dense band, a layer whose lid share rises through LID_CONTACT
+(accelerating at that step) and layers that start on the lid (no status).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from granular_fv.problems.chute_monitor import (
     JAM_LOSS,
     JAM_MARGIN,
     LEVELING,
+    LID_CONTACT,
     STOP_FRACTION,
     WINDOW,
     ChuteMonitor,
@@ -32,10 +34,12 @@ class _Sim:
         self.time = 0.0
         self.model = self
         self.state = np.zeros((10, 4))
+        self.lid = 0.0  # the lid's share of the weight
 
-    def at(self, t, u, nu=0.5):
+    def at(self, t, u, nu=0.5, lid=0.0):
         self.time = t
         self.state[0], self.state[1] = nu, u
+        self.lid = lid
         return self
 
 
@@ -43,11 +47,18 @@ def _monitor(depth=0.03, g=9.81, beta=12.0):
     return ChuteMonitor(NU_C, depth, g, beta), WINDOW * np.sqrt(depth / g)
 
 
-def _statuses(monitor, times, u, nu=None):
+def _lid_monitor(depth=0.03, g=9.81, beta=19.0):
+    """A monitor above the dense band: it reads the lid's share of _Sim.lid."""
+    return ChuteMonitor(NU_C, depth, g, beta, lambda sim: sim.lid, 11.97), \
+        WINDOW * np.sqrt(depth / g)
+
+
+def _statuses(monitor, times, u, nu=None, lid=None):
     """The monitor's answers along a history; it stops at the first status."""
     sim, nu = _Sim(), np.full(len(times), 0.5) if nu is None else nu
+    lid = np.zeros(len(times)) if lid is None else lid
     for i, t in enumerate(times):
-        if status := monitor(sim.at(t, u[i], nu[i])):
+        if status := monitor(sim.at(t, u[i], nu[i], lid[i])):
             return status, i
     return None, len(times)
 
@@ -162,3 +173,56 @@ def test_monitor_reports_a_persistent_deceleration():
     statuses = [monitor(sim.at(t, 5.0 - 2.0 * t)) for t in np.linspace(0.0, 2.4, 100)]
     assert "decelerating" in statuses
     assert monitor.scalars["acceleration"] == pytest.approx(-2.0, rel=1e-9)
+
+
+def test_monitor_reports_a_layer_that_reaches_the_lid_above_the_band_as_accelerating():
+    """Above the dense band the lid's share rises from a free surface's 0 through LID_CONTACT
+    within a fifth of a window (U grows, as in the 19 degree chute): accelerating at the
+    first step above the bound, before any window of history, with the share in the
+    message."""
+    monitor, window = _lid_monitor()
+    times = np.linspace(0.0, 0.2 * window, 50)
+    lid = 4 * LID_CONTACT * times / times[-1]
+    status, i = _statuses(monitor, times, 1.0 + 0.5 * times, lid=lid)
+    assert status == "accelerating"
+    assert lid[i] > LID_CONTACT >= lid[i - 1]
+    assert "reached the lid" in monitor.message
+    assert f"{100 * lid[i]:.3g} % of its weight" in monitor.message
+    assert "11.97 deg" in monitor.message
+    assert monitor.scalars["acceleration"] == pytest.approx(0.5, rel=1e-9)
+
+
+def test_monitor_inside_the_band_does_not_read_the_lid():
+    """The same history without a lid reading (the problem gives none inside the band, where
+    a layer may settle on the lid): no status."""
+    monitor, window = _monitor()
+    times = np.linspace(0.0, 0.2 * window, 50)
+    lid = 4 * LID_CONTACT * times / times[-1]
+    assert _statuses(monitor, times, 1.0 + 0.5 * times, lid=lid)[0] is None
+
+
+@pytest.mark.parametrize("trend", ["held", "settling", "rising"])
+def test_monitor_leaves_a_layer_that_starts_on_the_lid_alone(trend):
+    """Above the band, a layer whose lid carries more than LID_CONTACT from the first step
+    (on the lid by the case's design): held at 5 LID_CONTACT, settling from it to 2
+    LID_CONTACT, or pressing to 8 LID_CONTACT; U levels off (tau = 0.5 W).  No status over
+    ten windows."""
+    monitor, window = _lid_monitor()
+    times = np.linspace(0.0, 10 * window, 600)
+    shape = 1.0 - np.exp(-times / (0.5 * window))
+    lid = LID_CONTACT * {"held": np.full(len(times), 5.0), "settling": 5.0 - 3.0 * shape,
+                         "rising": 5.0 + 3.0 * shape}[trend]
+    assert _statuses(monitor, times, 2.0 * (1.0 - 0.5 * np.exp(-times / (0.5 * window))),
+                     lid=lid)[0] is None
+
+
+def test_monitor_reports_a_layer_that_leaves_the_lid_and_returns_to_it():
+    """A layer that starts on the lid, leaves it (its share below LID_CONTACT) and expands
+    onto it again: accelerating at the first step back above the bound."""
+    monitor, window = _lid_monitor()
+    times = np.linspace(0.0, window, 100)
+    lid = LID_CONTACT * (2.0 + 1.5 * np.cos(2 * np.pi * times / times[-1]))  # 3.5 -> 0.5 -> 3.5
+    status, i = _statuses(monitor, times, np.full(len(times), 1.0), lid=lid)
+    assert status == "accelerating"
+    assert lid[i] > LID_CONTACT and min(lid[:i]) <= LID_CONTACT
+    assert lid[i - 1] <= LID_CONTACT  # the first step back above

@@ -122,6 +122,11 @@ class EngineModel:
         check_state(t, step, q[NU], q[TEMP], q[A_ROWS].T, self.engine.material.nu_c,
                     where=self.location)
 
+    def wall_normal_stress(self, q) -> np.ndarray:
+        """sigma_yy on the two walls (2,) [Pa], (bottom, top), the means over the mesh's
+        columns (model/diagnostics.py)."""
+        return np.mean(self.engine.wall_diagnostics(q)["normal_stress"], axis=1)
+
     def snapshot(self, q, t):
         """State and derived fields (each (n,)) and wall quantities (each (2,), the means
         over the mesh's columns), from one evaluation of the discrete operator."""

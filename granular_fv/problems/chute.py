@@ -38,6 +38,7 @@ from granular_fv.problems.chute_balance import (
     core_state,
     core_temperature,
     core_velocity,
+    dense_band_top,
     needs_homogeneous_balance,
 )
 from granular_fv.problems.chute_monitor import ChuteMonitor
@@ -68,6 +69,12 @@ def layer_friction(tau, p) -> float:
     the near vacuum above the surface, where tau and p are both ~0, does not count."""
     return float(np.sum(tau) / np.sum(p))
 
+def lid_share(normal_stress) -> float:
+    """The share of the layer's weight the lid carries, sigma_yy on the lid over sigma_yy on
+    the base (``normal_stress``: the two walls' values, base first): 0 under a free surface,
+    which carries no weight; in steady flow the base carries the weight and the lid's."""
+    return float(normal_stress[1] / normal_stress[0])
+
 #: The final scalars a chute run adds to the fields' means and the walls' quantities
 #: (docs/user_guide.md, "Chute runs").
 FINAL_SCALARS = ("holdup", "mean_nu", "flow_depth", "mean_velocity", "surface_velocity",
@@ -96,10 +103,38 @@ class ChuteProblem(ShearCellProblem):
         return -1.0 if self.case.gravity.incline_deg < 0.0 else 1.0
 
     def callbacks(self) -> list:
-        """The run's own stop criteria: accelerating, decelerating, stopping."""
+        """The run's own stop criteria: accelerating, decelerating, stopping; above the dense
+        band (|beta| > :attr:`dense_band_top`) the monitor reads the lid's share of the
+        weight and stops a layer that reaches the lid as accelerating
+        (problems/chute_monitor.py)."""
         case = self.case
+        above = abs(case.gravity.incline_deg) > self.dense_band_top
         return [ChuteMonitor(case.material.nu_c, self.depth, case.gravity.magnitude,
-                             case.gravity.incline_deg)]
+                             case.gravity.incline_deg,
+                             self.lid_pressure_fraction if above else None,
+                             self.dense_band_top)]
+
+    @cached_property
+    def dense_band_top(self) -> float:
+        """The upper angle [deg] of the band where a dense core balances: for spheres the
+        band's top (physics/chute.py: ``steady_band``, with the correlation length the peak
+        of ``extended_dense_branch``); for grains whose stress or dissipation is not the
+        spheres' the largest friction of their homogeneous states (problems/chute_balance.py,
+        ``dense_band_top``)."""
+        case, m = self.case, self.case.material
+        if needs_homogeneous_balance(case):
+            return dense_band_top(case)
+        if case.temperature.correlation_length == "extended":
+            return extended_dense_branch(m.restitution, m.nu_c)[0]
+        return steady_band(m.restitution, m.nu_c)[1]
+
+    @staticmethod
+    def lid_pressure_fraction(sim) -> float:
+        """The lid's share of the layer's weight in the model's state: sigma_yy on the lid
+        over sigma_yy on the base, the means over the mesh's columns (the final scalar
+        ``lid_pressure_fraction``)."""
+        sigma = sim.model.wall_normal_stress(np.asarray(sim.model.state))
+        return lid_share(sigma)
 
     def sweep_settings(self) -> SweepSettings:
         """The case's [solver] with the upwind mass flux, the nu floor and the near-vacuum
@@ -124,10 +159,8 @@ class ChuteProblem(ShearCellProblem):
             core = self.oriented_core.nu
             return core, self.depth * nu / core, beta
         m, extended = case.material, case.temperature.correlation_length
-        if extended == "extended":
-            low, high = 0.0, extended_dense_branch(m.restitution, m.nu_c)[0]
-        else:
-            low, high, _ = steady_band(m.restitution, m.nu_c)
+        low = 0.0 if extended == "extended" else steady_band(m.restitution, m.nu_c)[0]
+        high = self.dense_band_top
         margin = min(BAND_MARGIN, 0.25 * (high - low))
         beta_start = min(max(abs(beta), low + margin), high - margin)
         core = core_volume_fraction(beta_start, m.restitution, m.nu_c, extended)
@@ -212,8 +245,7 @@ class ChuteProblem(ShearCellProblem):
             nu = np.mean(nu, axis=-1)
         out = chute_diagnostics(geometry.y, geometry.dy, nu, vx, self.case.material.density)
         out["tau_over_p"] = layer_friction(fields["tau"], fields["p"])
-        lid, base = walls["normal_stress"][1], walls["normal_stress"][0]
-        out["lid_pressure_fraction"] = float(lid / base)  # sigma_yy on lid / on base
+        out["lid_pressure_fraction"] = lid_share(walls["normal_stress"])
         if out["lid_pressure_fraction"] > LID_WARNING:
             log.warning("%s: the lid carries %.3g %% of the layer's weight (sigma_yy on the lid "
                         "/ on the base): the layer fills its domain and its top is not a free "

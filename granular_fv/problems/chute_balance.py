@@ -67,13 +67,28 @@ def homogeneous_state(nu: float, case: Case) -> CoreState:
                      np.array(a5, dtype=float))
 
 
+def friction_scan(case: Case) -> tuple[np.ndarray, np.ndarray]:
+    """(nu, tau/sigma_yy): the friction of the steady homogeneous shear state at the scanned
+    volume fractions, SCAN_POINTS from SCAN_LOW to NU_C_GAP below nu_c."""
+    nus = np.linspace(SCAN_LOW, case.material.nu_c - NU_C_GAP, SCAN_POINTS)
+    return nus, np.array([homogeneous_state(nu, case).friction for nu in nus])
+
+
+def dense_band_top(case: Case) -> float:
+    """The upper angle of the dense band [deg]: the largest friction angle of the scanned
+    states, above which no nu >= SCAN_LOW balances.  For the oriented grains of
+    docs/chute.md the friction falls with nu over the whole scan, and this is the friction
+    at SCAN_LOW (10.2 and 11.1 degrees for prolate and oblate grains with "extended")."""
+    return float(np.degrees(np.arctan(np.max(friction_scan(case)[1]))))
+
+
 def core_state(beta_deg: float, case: Case) -> CoreState:
     """The core of the local balance at |beta|: the densest root of tau/sigma_yy = tan(beta)
     where the friction falls with nu (the stable root, docs/chute.md); where no scanned
     volume fraction balances, the scanned state whose friction is nearest tan(beta)."""
     target = np.tan(np.radians(abs(beta_deg)))
-    nus = np.linspace(SCAN_LOW, case.material.nu_c - NU_C_GAP, SCAN_POINTS)
-    excess = np.array([homogeneous_state(nu, case).friction for nu in nus]) - target
+    nus, friction = friction_scan(case)
+    excess = friction - target
     falling = np.flatnonzero((excess[:-1] > 0.0) & (excess[1:] <= 0.0))
     if falling.size == 0:
         return homogeneous_state(nus[int(np.argmin(np.abs(excess)))], case)

@@ -21,7 +21,13 @@ early with one of these statuses and a one-line message:
   window lies (a stable geometric decay), linear growth 1 and exponential growth more;
 * ``decelerating``: U has fallen at every step for the window, it has lost more
   than half its peak, and the deceleration of the window's second half is at least
-  ``PERSISTENCE`` of its first half's.
+  ``PERSISTENCE`` of its first half's;
+* ``accelerating`` too, at once, when the layer reaches the lid above the dense band
+  (``lid_fraction`` given, by the problem, only there): the lid carries more than
+  ``LID_CONTACT`` of the layer's weight and carried at most that at an earlier step.  Above
+  the band no steady free-surface flow exists, and a layer that expands onto the lid is no
+  longer one; a steady state it then reaches is the domain's.  A layer whose start already
+  rests on the lid (the lid above ``LID_CONTACT`` from the first step) is not read.
 
 U is measured down the slope: along +x for beta >= 0 and along -x for beta < 0 (the
 mirror image of the chute at |beta|), so the statuses mean the same at either sign.
@@ -59,14 +65,23 @@ MIN_SAMPLES = 10
 #: below 0.9 for tau < W/(3 ln(1/0.9)) = 3.2 W: an approach up to three windows slow is
 #: left to level off (from rest at 11 degrees, extended, tau is about 1.1 W), while linear
 #: growth (ratio 1) and exponential growth (above 1) are accelerating.  A slower approach
-#: is read as accelerating: within one window it cannot be told from linear growth.  The
-#: monitor does not read the lid: a layer whose acceleration decays as it dilates into
-#: the lid levels off and ends steady there, with the run's lid warning (docs/chute.md).
+#: is read as accelerating: within one window it cannot be told from linear growth.  Inside
+#: the dense band a layer whose acceleration decays as it dilates into the lid levels off
+#: and ends steady there, with the run's lid warning; above it the lid rule (LID_CONTACT)
+#: stops the run as it reaches the lid (docs/chute.md).
 LEVELING = 0.9
 #: Ratio of the second half's deceleration to the first half's above which it persists.
 PERSISTENCE = 0.5
 #: Smallest acceleration (in units of g sin beta) reported as accelerating or decelerating.
 MIN_ACCELERATION = 1e-3
+#: Share of the layer's weight on the lid (lid_pressure_fraction) above which the layer is on
+#: the lid, not a free-surface flow: the free surface's bound of docs/chute.md.  A lid that
+#: carries a share f of the weight W adds f W to the overburden at every depth, so at the top
+#: of the core, 10 d below the surface of a 41 d layer, where the weight above is about
+#: (10/41) W, T and p depart from the free surface's by f 41/10: 2 % at 0.5 %, inside the 3 %
+#: of the Bagnold check.  Free-surface runs put at most 3e-5 on the lid, layers that fill
+#: their domain 0.5-38 % (docs/chute.md).
+LID_CONTACT = 0.005
 
 
 def _slope(t: np.ndarray, u: np.ndarray) -> float:
@@ -90,8 +105,14 @@ def thirds_accelerations(t: np.ndarray, u: np.ndarray) -> list[float] | None:
 class ChuteMonitor:
     """A simulation callback that classifies the run (module docstring)."""
 
-    def __init__(self, nu_c: float, depth: float, gravity: float, incline_deg: float):
+    def __init__(self, nu_c: float, depth: float, gravity: float, incline_deg: float,
+                 lid_fraction=None, band_top: float = float("nan")):
+        """``lid_fraction(sim)``: the share of the weight on the lid (sigma_yy on the lid /
+        on the base), given where the lid rule applies (above the dense band, whose upper
+        angle ``band_top`` [deg] the message quotes); None: the lid is not read."""
         self.nu_c = nu_c
+        self.lid_fraction, self.band_top = lid_fraction, band_top
+        self.lid_was_free = False  # the lid carried at most LID_CONTACT at an earlier step
         self.window = WINDOW * np.sqrt(depth / gravity)
         self.min_acceleration = MIN_ACCELERATION * gravity * abs(np.sin(np.radians(
             incline_deg)))
@@ -118,7 +139,24 @@ class ChuteMonitor:
                             f"{nu_max:.4f} (nu_c = {self.nu_c:g}) and U = {u:.4g} m/s "
                             f"(peak {self.peak:.4g} m/s) is falling")
             return "stopping"
+        if self.lid_fraction is not None and self._reached_lid(sim, u, nu_max):
+            return "accelerating"
         return self._trend(u, sim.time)
+
+    def _reached_lid(self, sim, u: float, nu_max: float) -> bool:
+        """The lid carries more than LID_CONTACT of the weight, and carried at most that at
+        an earlier step: the layer has expanded onto it (module docstring)."""
+        lid = float(self.lid_fraction(sim))
+        if lid <= LID_CONTACT or not self.lid_was_free:
+            self.lid_was_free = self.lid_was_free or lid <= LID_CONTACT
+            return False
+        rate = self._record_rate(u, sim.time)
+        self.message = (f"the layer reached the lid at t = {sim.time:.4g} s: the lid carries "
+                        f"{100 * lid:.3g} % of its weight (above {100 * LID_CONTACT:g} %), its "
+                        f"top is no free surface, and above the dense band's upper angle "
+                        f"{self.band_top:.4g} deg no steady free-surface flow exists; U = "
+                        f"{u:.4g} m/s changes at {rate:.3g} m/s^2, nu_max = {nu_max:.4f}")
+        return True
 
     def _jamming(self, u: float, now: float) -> bool:
         """The largest nu within JAM_MARGIN of nu_c, reached by a rise of at least

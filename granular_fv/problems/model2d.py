@@ -75,6 +75,11 @@ class EngineModel2D(EngineModel):
     def location(self, cell) -> str:
         return self.engine.geometry.location(cell)
 
+    def wall_normal_stress(self, q) -> np.ndarray:
+        """sigma_yy on the two walls (2,) [Pa], the means over the columns."""
+        walls = self.engine.columns_engine.wall_diagnostics(np.asarray(q, float))
+        return np.mean(walls["normal_stress"], axis=1)
+
     def snapshot(self, q, t):
         """Fields (ny, nx) and the walls' quantities (2,) averaged along x.
 
