@@ -4,8 +4,9 @@ The histories are exact functions of time: linear and exponential growth (accele
 exponential approaches to steady flow with time constants of 0.5, 1 and 2 windows (no
 status: their acceleration decays geometrically), a persistent deceleration, a layer that
 jams or stops (stopping) and a dense layer that starts within JAM_MARGIN of nu_c and settles
-(no status); above the dense band, a layer whose lid share rises through LID_CONTACT
-(accelerating at that step) and layers that start on the lid (no status).
+(no status); above the dense band, a layer whose lid share rises through LID_CONTACT as
+its surface rises (accelerating at that step), and layers that start on the lid or fill the
+domain from the start (no status).
 """
 
 from __future__ import annotations
@@ -28,17 +29,20 @@ NU_C = 0.67
 
 
 class _Sim:
-    """Just what the monitor reads: the time and a state (nu, vx uniform)."""
+    """Just what the monitor reads: the time and a state (nu, vx uniform over a layer of
+    ``depth`` cells of 40, the last one partly filled: its flow depth rises with ``depth``)
+    and the lid's share of the weight."""
 
     def __init__(self):
         self.time = 0.0
         self.model = self
-        self.state = np.zeros((10, 4))
-        self.lid = 0.0  # the lid's share of the weight
+        self.state = np.zeros((10, 40))
+        self.lid = 0.0
 
-    def at(self, t, u, nu=0.5, lid=0.0):
+    def at(self, t, u, nu=0.5, lid=0.0, depth=20.0):
         self.time = t
-        self.state[0], self.state[1] = nu, u
+        self.state[0] = nu * np.clip(depth - np.arange(40), 0.0, 1.0)
+        self.state[1] = u
         self.lid = lid
         return self
 
@@ -53,12 +57,13 @@ def _lid_monitor(depth=0.03, g=9.81, beta=19.0):
         WINDOW * np.sqrt(depth / g)
 
 
-def _statuses(monitor, times, u, nu=None, lid=None):
+def _statuses(monitor, times, u, nu=None, lid=None, depth=None):
     """The monitor's answers along a history; it stops at the first status."""
     sim, nu = _Sim(), np.full(len(times), 0.5) if nu is None else nu
     lid = np.zeros(len(times)) if lid is None else lid
+    depth = np.full(len(times), 20.0) if depth is None else depth
     for i, t in enumerate(times):
-        if status := monitor(sim.at(t, u[i], nu[i], lid[i])):
+        if status := monitor(sim.at(t, u[i], nu[i], lid[i], depth[i])):
             return status, i
     return None, len(times)
 
@@ -175,15 +180,21 @@ def test_monitor_reports_a_persistent_deceleration():
     assert monitor.scalars["acceleration"] == pytest.approx(-2.0, rel=1e-9)
 
 
-def test_monitor_reports_a_layer_that_reaches_the_lid_above_the_band_as_accelerating():
-    """Above the dense band the lid's share rises from a free surface's 0 through LID_CONTACT
-    within a fifth of a window (U grows, as in the 19 degree chute): accelerating at the
-    first step above the bound, before any window of history, with the share in the
-    message."""
+def _expanding(times, window):
+    """A layer expanding onto the lid within a fifth of a window (as at 19 degrees): U
+    grows, the surface rises from 20 to 22 cells and the lid's share from 0 to 4
+    LID_CONTACT."""
+    ramp = times / (0.2 * window)
+    return 1.0 + 0.5 * times, 4 * LID_CONTACT * ramp, 20.0 + 2.0 * ramp
+
+
+def test_monitor_reports_a_layer_that_expands_onto_the_lid_above_the_band_as_accelerating():
+    """Accelerating at the first step with the lid above LID_CONTACT, before any window of
+    history, with the lid's share in the message."""
     monitor, window = _lid_monitor()
     times = np.linspace(0.0, 0.2 * window, 50)
-    lid = 4 * LID_CONTACT * times / times[-1]
-    status, i = _statuses(monitor, times, 1.0 + 0.5 * times, lid=lid)
+    u, lid, depth = _expanding(times, window)
+    status, i = _statuses(monitor, times, u, lid=lid, depth=depth)
     assert status == "accelerating"
     assert lid[i] > LID_CONTACT >= lid[i - 1]
     assert "reached the lid" in monitor.message
@@ -197,32 +208,51 @@ def test_monitor_inside_the_band_does_not_read_the_lid():
     a layer may settle on the lid): no status."""
     monitor, window = _monitor()
     times = np.linspace(0.0, 0.2 * window, 50)
-    lid = 4 * LID_CONTACT * times / times[-1]
-    assert _statuses(monitor, times, 1.0 + 0.5 * times, lid=lid)[0] is None
+    u, lid, depth = _expanding(times, window)
+    assert _statuses(monitor, times, u, lid=lid, depth=depth)[0] is None
 
 
 @pytest.mark.parametrize("trend", ["held", "settling", "rising"])
 def test_monitor_leaves_a_layer_that_starts_on_the_lid_alone(trend):
     """Above the band, a layer whose lid carries more than LID_CONTACT from the first step
     (on the lid by the case's design): held at 5 LID_CONTACT, settling from it to 2
-    LID_CONTACT, or pressing to 8 LID_CONTACT; U levels off (tau = 0.5 W).  No status over
-    ten windows."""
+    LID_CONTACT, or pressing to 8 LID_CONTACT, while its surface rises by a cell and U
+    levels off (tau = 0.5 W).  No status over ten windows."""
     monitor, window = _lid_monitor()
     times = np.linspace(0.0, 10 * window, 600)
     shape = 1.0 - np.exp(-times / (0.5 * window))
     lid = LID_CONTACT * {"held": np.full(len(times), 5.0), "settling": 5.0 - 3.0 * shape,
                          "rising": 5.0 + 3.0 * shape}[trend]
     assert _statuses(monitor, times, 2.0 * (1.0 - 0.5 * np.exp(-times / (0.5 * window))),
-                     lid=lid)[0] is None
+                     lid=lid, depth=20.0 + shape)[0] is None
+
+
+def test_monitor_leaves_a_start_that_fills_the_domain_alone():
+    """Above the band, a start whose layer fills the domain: within a hundredth of a window
+    the lid's share jumps from 0.2 to 60 LID_CONTACT while the layer compacts (its surface
+    sinks from 20 to 19 cells); then the share falls to 7 LID_CONTACT while the surface
+    rises back past the start's, to 20.5 cells.  The layer never expanded onto the lid while
+    its share rose: no status over five windows."""
+    monitor, window = _lid_monitor()
+    times = np.linspace(0.0, 5 * window, 500)
+    jump = 1.0 - np.exp(-times / (0.01 * window))
+    settle = 1.0 - np.exp(-times / (0.5 * window))
+    lid = LID_CONTACT * (0.2 + 59.8 * jump - 53.0 * settle)
+    depth = 20.0 - jump + 1.5 * settle
+    assert lid.max() > 50 * LID_CONTACT and depth[-1] > depth[0]
+    u = 4.0 - 0.5 * settle
+    assert _statuses(monitor, times, u, lid=lid, depth=depth)[0] is None
 
 
 def test_monitor_reports_a_layer_that_leaves_the_lid_and_returns_to_it():
     """A layer that starts on the lid, leaves it (its share below LID_CONTACT) and expands
-    onto it again: accelerating at the first step back above the bound."""
+    onto it again as its surface rises: accelerating at the first step back above the
+    bound."""
     monitor, window = _lid_monitor()
     times = np.linspace(0.0, window, 100)
     lid = LID_CONTACT * (2.0 + 1.5 * np.cos(2 * np.pi * times / times[-1]))  # 3.5 -> 0.5 -> 3.5
-    status, i = _statuses(monitor, times, np.full(len(times), 1.0), lid=lid)
+    status, i = _statuses(monitor, times, np.full(len(times), 1.0), lid=lid,
+                          depth=20.0 + times / window)
     assert status == "accelerating"
     assert lid[i] > LID_CONTACT and min(lid[:i]) <= LID_CONTACT
     assert lid[i - 1] <= LID_CONTACT  # the first step back above

@@ -22,12 +22,15 @@ early with one of these statuses and a one-line message:
 * ``decelerating``: U has fallen at every step for the window, it has lost more
   than half its peak, and the deceleration of the window's second half is at least
   ``PERSISTENCE`` of its first half's;
-* ``accelerating`` too, at once, when the layer reaches the lid above the dense band
+* ``accelerating`` too, at once, when the layer expands onto the lid above the dense band
   (``lid_fraction`` given, by the problem, only there): the lid carries more than
-  ``LID_CONTACT`` of the layer's weight and carried at most that at an earlier step.  Above
-  the band no steady free-surface flow exists, and a layer that expands onto the lid is no
-  longer one; a steady state it then reaches is the domain's.  A layer whose start already
-  rests on the lid (the lid above ``LID_CONTACT`` from the first step) is not read.
+  ``LID_CONTACT`` of the layer's weight, a share not below the previous step's (rising or
+  held), while the layer's surface (its flow depth int nu dy / mean nu) lies above the
+  start's, and the lid carried at most ``LID_CONTACT`` at an earlier step.  Above the band
+  no steady free-surface flow exists, and a layer that has expanded onto the lid is no
+  longer one; a steady state it then reaches is the domain's.  A layer that rests on the
+  lid from its first step, or whose share rises while its surface sinks (a start that fills
+  the domain and compacts), is on the lid by the case's design and is not read.
 
 U is measured down the slope: along +x for beta >= 0 and along -x for beta < 0 (the
 mirror image of the chute at |beta|), so the statuses mean the same at either sign.
@@ -113,6 +116,8 @@ class ChuteMonitor:
         self.nu_c = nu_c
         self.lid_fraction, self.band_top = lid_fraction, band_top
         self.lid_was_free = False  # the lid carried at most LID_CONTACT at an earlier step
+        self.lid_history: list[float] = []  # the lid's share at each step
+        self.surfaces: list[float] = []  # the flow depth at each step, in cell heights
         self.window = WINDOW * np.sqrt(depth / gravity)
         self.min_acceleration = MIN_ACCELERATION * gravity * abs(np.sin(np.radians(
             incline_deg)))
@@ -144,18 +149,25 @@ class ChuteMonitor:
         return self._trend(u, sim.time)
 
     def _reached_lid(self, sim, u: float, nu_max: float) -> bool:
-        """The lid carries more than LID_CONTACT of the weight, and carried at most that at
-        an earlier step: the layer has expanded onto it (module docstring)."""
-        lid = float(self.lid_fraction(sim))
-        if lid <= LID_CONTACT or not self.lid_was_free:
+        """The layer has expanded onto the lid (module docstring): the lid's share above
+        LID_CONTACT, rising or held, at most LID_CONTACT at an earlier step, and the flow
+        depth above the first step's."""
+        lid, nu = float(self.lid_fraction(sim)), np.asarray(sim.model.state)[NU]
+        surface = float(np.sum(nu) ** 2 / np.sum(nu**2))  # int nu dy / mean nu, per dy
+        previous = self.lid_history[-1] if self.lid_history else -np.inf
+        self.lid_history.append(lid)
+        self.surfaces.append(surface)
+        if lid <= LID_CONTACT or not self.lid_was_free or lid < previous \
+                or surface <= self.surfaces[0]:
             self.lid_was_free = self.lid_was_free or lid <= LID_CONTACT
             return False
         rate = self._record_rate(u, sim.time)
         self.message = (f"the layer reached the lid at t = {sim.time:.4g} s: the lid carries "
-                        f"{100 * lid:.3g} % of its weight (above {100 * LID_CONTACT:g} %), its "
-                        f"top is no free surface, and above the dense band's upper angle "
-                        f"{self.band_top:.4g} deg no steady free-surface flow exists; U = "
-                        f"{u:.4g} m/s changes at {rate:.3g} m/s^2, nu_max = {nu_max:.4f}")
+                        f"{100 * lid:.3g} % of its weight (above {100 * LID_CONTACT:g} %) "
+                        f"and its surface rose by {100 * (surface / self.surfaces[0] - 1):.3g}"
+                        f" %, so its top is no free surface, and above the dense band's upper "
+                        f"angle {self.band_top:.4g} deg no steady free-surface flow exists; U = "
+                        f"{u:.4g} m/s, dU/dt = {rate:.3g} m/s^2")
         return True
 
     def _jamming(self, u: float, now: float) -> bool:
