@@ -10,7 +10,9 @@
    command line ended after ``--max-cpu`` seconds of CPU time (default 600): the transient
    run from rest (the case's time stepping and the chute monitor), the direct steady solve
    from rest (``run.method = "steady"``: Newton, then its pseudo-transient continuation), and
-   beside them the transient run from the local-balance start (the bundled case); the status,
+   beside them the transient run from the local-balance start (the bundled case), and the
+   three with the Newton slopes of the pressure smoothing (``solver.smoothing_slopes =
+   "cells"``); the status,
    simulated time and steps each ends with (from its output file), wall and CPU time;
    writes bench/results/chute_extended.json.
 
@@ -45,6 +47,10 @@ EXTENDED_DESIGNS = (
     ("transient from rest", ("flow.start=rest",)),
     ("steady solve from rest", ("flow.start=rest", "run.method=steady")),
     ("transient from the local balance", ()),
+    ("transient from rest, cell slopes", ("flow.start=rest", "solver.smoothing_slopes=cells")),
+    ("steady solve from rest, cell slopes", ("flow.start=rest", "run.method=steady",
+                                             "solver.smoothing_slopes=cells")),
+    ("transient from the local balance, cell slopes", ("solver.smoothing_slopes=cells",)),
 )
 
 

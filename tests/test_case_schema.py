@@ -53,7 +53,7 @@ EXPECTED_KEYS = {
         "gravity": {"magnitude", "incline_deg"},
         "run": {"method", "t_end", "dt", "dt_max", "steady_tol", "max_wall_time", "max_steps"},
         "output": {"every", "progress", "exact_times", "flush_interval"},
-        "solver": {"sweep_tol", "max_sweeps", "assembly"},
+        "solver": {"sweep_tol", "max_sweeps", "assembly", "smoothing_slopes"},
     },
     "chute": {
         "case": {"kind", "title"},
@@ -69,7 +69,8 @@ EXPECTED_KEYS = {
         "gravity": {"magnitude", "incline_deg"},
         "run": {"method", "t_end", "dt", "dt_max", "steady_tol", "max_wall_time", "max_steps"},
         "output": {"every", "progress", "exact_times", "flush_interval"},
-        "solver": {"sweep_tol", "max_sweeps", "assembly", "vacuum_fields", "smoothing_upwind"},
+        "solver": {"sweep_tol", "max_sweeps", "assembly", "vacuum_fields", "smoothing_upwind",
+                   "smoothing_slopes"},
     },
 }
 BASE = {"homogeneous_shear": HOMOGENEOUS, "shear_cell": SHEAR_CELL, "chute": CHUTE}

@@ -67,3 +67,51 @@ def test_matrix_is_the_jacobian_up_to_lagged_couplings(kicks):
     # (interior cells carry an O(dy slope'/slope) error of the flux form)
     for row in ("T", "Axx", "Ayy", "Axy"):
         assert worst[row, "vx"] < 0.03, (row, worst[row, "vx"])
+
+
+@pytest.mark.parametrize("slopes", ["cells", "face_mean"])
+def test_smoothing_cell_slopes_are_the_jacobian_of_the_compact_pressure_difference(slopes):
+    """The extended chute's start (200 cells): nu falls from 0.62 to 1e-4 over about ten
+    cells at its surface, so p = rho_p T f1(nu) changes within a cell there.  With G set so
+    that the smoothing's drive dp/dy|compact - mean G vanishes on every face, the lagged
+    slopes of the smoothing coefficient (c, the upwind ratio) multiply zero, and the mass
+    rows' nu and T columns are the Jacobian of the compact difference of p and of the
+    advective flux: with ``solver.smoothing_slopes = "cells"`` they match central
+    differences to their error (a step of 1e-6 of the cell's own value: O(1e-12)
+    truncation, eps/1e-6 = 2e-10 round-off times the ratio of the fluxes to their slopes,
+    below 1e3), with the face means of the slopes they miss them by O(1) at the surface."""
+    from granular_fv.numerics.fields import DPDY, NU, TEMP
+
+    case = load_case(CASES / "chute_extended.toml", {"solver.smoothing_slopes": slopes,
+                                                     "solver.smoothing_upwind": "velocity",
+                                                     "output.progress": 0.0})
+    sim = simulation_from_case(case, quiet=True)
+    engine, n = sim.engine, case.grid.ny
+    q = np.array(engine.state)
+    g = engine.geometry
+    p = engine.iterate(q, 0.0).cell_closures["pressure"]
+    compact = np.diff(p) / np.diff(g.y)  # dp/dy on the interior faces
+    q[DPDY, 0] = compact[0]
+    for i, slope in enumerate(compact):  # the face means of G equal the compact dp/dy
+        q[DPDY, i + 1] = 2.0 * slope - q[DPDY, i]
+    engine.set_state(q)
+    engine.q.updateOld()
+    dt, x0 = 0.01, q.ravel()
+    surface = np.flatnonzero((q[NU] < 0.5) & (q[NU] > 1e-4))
+    assert len(surface) >= 5
+    _, matrix = residual_and_matrix(engine, x0, dt)
+    matrix = matrix.toarray()
+    rows = NU * n + np.arange(n)
+    worst = 0.0
+    for col in (NU, TEMP):
+        for k in col * n + surface:
+            step = np.zeros_like(x0)
+            step[k] = 1e-6 * x0[k]  # relative to the cell's own nu or T (nu ~ 1e-4 here)
+            jac = (residual_and_matrix(engine, x0 + step, dt)[0][rows]
+                   - residual_and_matrix(engine, x0 - step, dt)[0][rows]) / (2 * step[k])
+            size = np.max(np.abs(jac))
+            worst = max(worst, np.max(np.abs(jac - matrix[rows, k])) / size)
+    if slopes == "cells":
+        assert worst < 1e-6, worst
+    else:
+        assert worst > 0.1, worst

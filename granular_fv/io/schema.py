@@ -351,6 +351,11 @@ class SolverSection:
                                     "smoothing: from the cell v_y comes from, or from the "
                                     "cell the smoothing flux comes from (continuous where "
                                     "it changes sign)")
+    smoothing_slopes: str = key("face_mean", choices=("face_mean", "cells"),
+                                doc="the sweep matrix's slopes of the pressure smoothing's "
+                                    "compact difference of p in nu and T: their face means, "
+                                    "or each cell's own (Newton; quadratic sweeps where p "
+                                    "changes within a cell, as at a free surface)")
 
 
 #: The sections of a validated case, in order; "boundaries" holds one

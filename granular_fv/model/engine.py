@@ -79,6 +79,7 @@ class SweepSettings:
     nu_vacuum: float = 0.0  # the sweep test ignores nu in cells below this (near-vacuum)
     vacuum_fields: str = "nu"  # "nu": only their nu; "all": every field, and the steady test
     smoothing_upwind: str = "velocity"  # upwind nu of the smoothing: by v_y, or by its "flux"
+    smoothing_slopes: str = "face_mean"  # dp/dnu, dp/dT of its compact dp: face means, "cells"
 
 
 class Engine:

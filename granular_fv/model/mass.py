@@ -6,14 +6,17 @@ continuous term             FiPy term                                   implicit
 d nu/dt                     TransientTerm (nu, nu)                      nu
 d(nu v_y)/dy                CentralConvection (nu, nu) and (nu, v_y)    nu, v_y (Newton)
 pressure smoothing d F/dy   Diffusion (nu, nu), (nu, T); Convection     nu, T, G
-                            (nu, G); G = dp/dy is a tenth unknown
+                            (nu, G); G = dp/dy is a tenth unknown;
+                            "cells": Convection (nu, nu), (nu, T) too
 ==========================  ==========================================  ===================
 
 F = -D [dp/dy|compact - mean of the cell gradients G] is the Rhie & Chow (1983)
 pressure smoothing, D = xi d / (rho_p c) with the sound-speed-like
 c = (T d pf/d nu)^(1/2) (docs/numerics.md, "Pressure smoothing"); with the upwind mass
 flux, D carries nu_s/nu_f, nu_s the upwind nu of v_y (``solver.smoothing_upwind =
-"velocity"``) or the nu of the cell F comes from ("flux").  No mass
+"velocity"``) or the nu of the cell F comes from ("flux").  The compact difference of p
+is linearised with the face means of dp/dnu and dp/dT (``solver.smoothing_slopes =
+"face_mean"``) or, Newton, with each cell's own ("cells").  No mass
 crosses a wall (v_y = 0 and F = 0 there).  The mass flux ``rho_p (nu v_y + F)``
 is what carries momentum and energy, so the mass law stores it on the iterate.
 """
@@ -77,12 +80,22 @@ def add_mass(ctx, system, it) -> None:
         d_smooth = d_smooth * nu_s / mean_f
         nu_f = nu_up
     smooth_flux = -d_smooth * drive
-    system.diffusion[NU, NU] += d_smooth * p_nu_f
-    system.diffusion[NU, TEMP] += d_smooth * c_temp_f
     system.convection[NU, DPDY] += d_smooth
-    system.source[NU] += g.divergence(d_smooth * (g.face_difference(p)
-                                                  - p_nu_f * g.face_difference(nu)
-                                                  - c_temp_f * g.face_difference(temp)))
+    if ctx.sweep_settings.smoothing_slopes == "cells":
+        # Newton in the compact difference of p: dp/dnu and dp/dT of each face's two cells
+        # (their face means are not the slopes where p changes within a cell, as at a
+        # free surface)
+        for col, slope in ((NU, rho * temp * dpf), (TEMP, rho * pf)):
+            weight = d_smooth / g.distance
+            system.pair_flux_coupling(NU, col, weight * g.lower_values(slope),
+                                      -weight * g.upper_values(slope), q0)
+        system.source[NU] += g.divergence(d_smooth * g.face_difference(p))
+    else:
+        system.diffusion[NU, NU] += d_smooth * p_nu_f
+        system.diffusion[NU, TEMP] += d_smooth * c_temp_f
+        system.source[NU] += g.divergence(d_smooth * (g.face_difference(p)
+                                                      - p_nu_f * g.face_difference(nu)
+                                                      - c_temp_f * g.face_difference(temp)))
     it.mass_flux = rho * (nu_f * vy_f * interior + smooth_flux)
     it.mass_flux_divergence = g.divergence(it.mass_flux)
 

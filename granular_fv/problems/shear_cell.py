@@ -80,7 +80,8 @@ class ShearCellProblem(Problem):
         return SweepSettings(case.solver.sweep_tol, case.solver.max_sweeps,
                              assembly=case.solver.assembly,
                              vacuum_fields=case.solver.vacuum_fields,
-                             smoothing_upwind=case.solver.smoothing_upwind)
+                             smoothing_upwind=case.solver.smoothing_upwind,
+                             smoothing_slopes=case.solver.smoothing_slopes)
 
     def engine(self) -> Engine:
         case = self.case
