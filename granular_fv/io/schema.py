@@ -354,8 +354,7 @@ class SolverSection:
     smoothing_slopes: str = key("face_mean", choices=("face_mean", "cells"),
                                 doc="the sweep matrix's slopes of the pressure smoothing's "
                                     "compact difference of p in nu and T: their face means, "
-                                    "or each cell's own (Newton; quadratic sweeps where p "
-                                    "changes within a cell, as at a free surface)")
+                                    "or each cell's own (Newton)")
 
 
 #: The sections of a validated case, in order; "boundaries" holds one
