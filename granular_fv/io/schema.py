@@ -351,6 +351,10 @@ class SolverSection:
                                     "smoothing: from the cell v_y comes from, or from the "
                                     "cell the smoothing flux comes from (continuous where "
                                     "it changes sign)")
+    smoothing_slopes: str = key("face_mean", choices=("face_mean", "cells"),
+                                doc="the sweep matrix's slopes of the pressure smoothing's "
+                                    "compact difference of p in nu and T: their face means, "
+                                    "or each cell's own (Newton)")
 
 
 #: The sections of a validated case, in order; "boundaries" holds one
