@@ -17,7 +17,9 @@ mean nu = 0.5, seeded perturbation of nu) on a square box H = L = 0.02 m, n x n 
    residual at each sweep's iterate (``CrossTerms.residual`` outside the Jacobian).  The
    methods are wrapped by timers here; the package is not changed;
 3. the peak resident memory (``ru_maxrss``) of the process: every n runs in a
-   subprocess of its own, so the peaks are separate;
+   subprocess of its own, so the peaks are separate, with the C allocator's settings of the
+   command line (``granular_fv.numerics.memory.keep_freed_memory``, where the checkout has
+   it);
 4. the growth of the cost with the number of cells: the exponent of a least-squares fit
    of log(time per step) against log(cells), for each dt.
 
@@ -118,6 +120,12 @@ def measure_size(n: int, dts: list[float], steps: int, budget: float) -> dict:
     timers.install()
     from granular_fv import load_case
     from granular_fv.problems import problem_for
+    try:  # the allocator's settings of the command line's process, where the tree has them
+        from granular_fv.numerics.memory import keep_freed_memory
+    except ImportError:
+        keep_freed_memory = None
+    if keep_freed_memory is not None:
+        keep_freed_memory()
 
     start = time.perf_counter()
     case = load_case(os.environ.get("GRANULAR_FV_BENCH_CASE", CASE),

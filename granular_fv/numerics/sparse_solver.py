@@ -56,6 +56,11 @@ COST_CELLS = 64 * 64
 #: grow as the cells (one block LU per wavenumber; CPU time 16 solves at 64^2 and 128^2,
 #: 25 at 256^2: docs/numerics.md, "2D meshes").
 APPROXIMATION_COST = 15
+#: The solves whose mean iterations are a fresh approximation's own: a held one counts only
+#: the iterations beyond that mean (an approximation's iterations reflect how far the matrix
+#: is from it, which a rebuild on the same kind of state does not change; a factorisation's
+#: own is one).
+FRESH_SOLVES = 3
 
 
 def factorisation_cost(cells: int) -> float:
@@ -221,7 +226,8 @@ class ReusedFactorisation:
         self.analyses = 0
         self.krylov_iterations = 0
         self.preconditioner_solves = 0
-        self._excess = 0  # GMRES iterations beyond one per solve since the factorisation
+        self._excess = 0  # GMRES iterations beyond the held preconditioner's own since built
+        self._fresh = None  # the iterations of a fresh approximation's first solves
         self.cost = cost  # a factorisation's cost in solves
         self._held_cost = cost  # that of the preconditioner held
         self._workspace = None  # GMRES's basis and directions, kept across solves
@@ -240,6 +246,7 @@ class ReusedFactorisation:
             return False
         self.approximations += 1
         self._excess = 0
+        self._fresh = []
         self._held_cost = APPROXIMATION_COST
         self.matrix = matrix
         return True
@@ -247,6 +254,7 @@ class ReusedFactorisation:
     def _factorise(self, matrix) -> None:
         self.factorisations += 1
         self._excess = 0
+        self._fresh = None
         self._held_cost = self.cost
         self.matrix = None
         if self.backend == "pardiso":
@@ -293,7 +301,12 @@ class ReusedFactorisation:
         d, _, used = right_preconditioned_gmres(matrix, r, self._precondition, target,
                                                 KRYLOV_ITERATIONS, give_up, self._workspace)
         self.krylov_iterations += used
-        self._excess += max(used - 1, 0)
+        if self._fresh is None:  # a factorisation solves in one iteration
+            self._excess += max(used - 1, 0)
+        elif len(self._fresh) < FRESH_SOLVES:
+            self._fresh.append(used)
+        else:
+            self._excess += max(used - float(np.mean(self._fresh)), 0.0)
         x = x + d
         if not np.all(np.isfinite(x)):
             return x, False

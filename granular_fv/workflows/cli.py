@@ -24,6 +24,7 @@ from granular_fv.io.case import (
     show,
 )
 from granular_fv.io.outputs import not_an_input
+from granular_fv.numerics.memory import keep_freed_memory
 
 EXIT_INPUT, EXIT_DIVERGED = 2, 3
 
@@ -259,6 +260,7 @@ def _os_error(err: OSError) -> str:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    keep_freed_memory()  # the runs' large temporaries reuse the heap (numerics/memory.py)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
