@@ -29,8 +29,8 @@ from granular_fv.model.momentum import add_wall_sources
 from granular_fv.numerics.fields import A_ROWS, NU, TEMP, VELOCITY_AXIS, VELOCITY_ROWS, VY
 from granular_fv.physics import closures
 from granular_fv.physics.correlation_length import reduced_dissipation
-from granular_fv.physics.stress import stress, stress_working
-from granular_fv.physics.tensors import unpack_orientation
+from granular_fv.physics.stress import viscous_bracket
+from granular_fv.physics.tensors import deviator, double_dot, unpack_orientation
 
 #: Change of the full A (3x3) per unit change of each of its five stored components.
 A_DIRECTIONS = unpack_orientation(np.eye(5)) - unpack_orientation(np.zeros(5))
@@ -95,10 +95,12 @@ def _add_working_and_dissipation(ctx, system, it, gradients):
     working in each velocity gradient along the axes of ``gradients`` (axis-major,
     coupled by the caller).
 
-    All from one batch of eleven stress evaluations: sigma is linear in (p, eta,
-    lambda) and affine in D (sigma = p I + S(D)), so -sigma:D = p w_p + eta w_eta
-    + lambda w_lambda at any nu, and its derivative along a unit velocity gradient
-    L_k (D_k = sym L_k) is -sigma(D):D_k - S(D_k):D.
+    Eq. 4 is sigma = (p - lambda tr D) I - 2 eta B(D, A'), the bracket B linear in D and
+    affine in A' (:func:`~granular_fv.physics.stress.viscous_bracket`), so the working
+    and its slopes are closed forms: -sigma:D = p w_p + eta w_eta + lambda w_lambda with
+    w_p = -tr D, w_eta = 2 B:D, w_lambda = (tr D)^2 at any nu; along a change E of A
+    (traceless), -6 alpha eta [2 E:(D'D) - (2/3)(D':E) tr D]; along a unit velocity
+    gradient L_k (D_k = sym L_k), -sigma(D):D_k - S(D_k):D with S the viscous part.
     """
     m, q0 = ctx.material, it.q0
     nu, temp = q0[NU], q0[TEMP]
@@ -109,20 +111,11 @@ def _add_working_and_dissipation(ctx, system, it, gradients):
     units = unit_gradients([c.axis for c in gradients])
     d_units = (0.5 * (units + np.swapaxes(units, -1, -2)))[:, None]
     n_units = len(units)
-    zero, one = np.zeros_like(nu), np.ones_like(nu)
-    # states: q0; unit p, eta, lambda (the basis of sigma at D); viscous parts at D_k;
-    # the five A directions (sigma is affine in A)
-    n_a, first_a = len(A_DIRECTIONS), 4 + n_units
-    sigma = stress(np.concatenate([np.repeat(d_cell[None], 4, axis=0),
-                                   np.broadcast_to(d_units, (n_units,) + d_cell.shape),
-                                   np.repeat(d_cell[None], n_a, axis=0)]),
-                   np.concatenate([np.repeat(a_cell[None], first_a, axis=0),
-                                   a_cell + A_DIRECTIONS[:, None]]),
-                   np.array([p, one, zero, zero] + [zero] * n_units + [p] * n_a),
-                   np.array([eta, zero, one, zero] + [eta] * n_units + [eta] * n_a),
-                   np.array([lam, zero, zero, one] + [lam] * n_units + [lam] * n_a), m.alpha)
-    production = stress_working(sigma[0], d_cell)
-    w_p, w_eta, w_lam = (stress_working(sigma[k], d_cell) for k in (1, 2, 3))
+    trace = np.trace(d_cell, axis1=-2, axis2=-1)
+    d_dev, a_dev = deviator(d_cell), deviator(a_cell)
+    bracket = viscous_bracket(d_dev, a_dev, m.alpha)
+    w_p, w_lam, w_eta = -trace, trace * trace, 2.0 * double_dot(bracket, d_cell)
+    production = p * w_p + eta * w_eta + lam * w_lam
     dissipation, d_dissipation, a_dissipation = ctx.energy_closure.dissipation(
         cc, nu, q0[A_ROWS], m.aspect_ratio, m.nu_c, slopes=True)
     exponent, velocity_slopes = 1.5, np.zeros(n_units)  # Gamma ~ T^(3/2)
@@ -146,14 +139,23 @@ def _add_working_and_dissipation(ctx, system, it, gradients):
                  + cc["d_bulk_viscosity"] * w_lam - d_dissipation)
     system.local_coupling(TEMP, NU, net_slope, q0)
     # Newton in A (exact: -sigma:D is affine in A)
-    slope_a = stress_working(sigma[first_a:], d_cell) - production
+    slope_a = -6.0 * m.alpha * eta * (
+        2.0 * np.einsum("mij,nij->mn", A_DIRECTIONS, d_dev @ d_cell)
+        - (2.0 / 3.0) * np.einsum("mij,nij->mn", A_DIRECTIONS, d_dev) * trace)
     system.source_matrix[TEMP, A_ROWS] += slope_a
     system.source[TEMP] -= np.sum(slope_a * q0[A_ROWS], axis=0)
     if a_dissipation is not None:  # Newton in A of Gamma (a factor of the alignment S)
         system.source_matrix[TEMP, A_ROWS] -= a_dissipation
         system.source[TEMP] += np.sum(a_dissipation * q0[A_ROWS], axis=0)
-    return [stress_working(sigma[0], d_units[k]) + stress_working(sigma[4 + k], d_cell)
-            - velocity_slopes[k] for k in range(n_units)]
+    slopes = []
+    for k in range(n_units):  # -sigma(D):D_k - S(D_k):D
+        d_k = d_units[k, 0]
+        trace_k = np.trace(d_k)
+        bracket_k = viscous_bracket(deviator(d_k), a_dev, m.alpha)
+        slopes.append(-(p - 2.0 * lam * trace) * trace_k
+                      + 2.0 * eta * (double_dot(bracket, d_k) + double_dot(bracket_k, d_cell))
+                      - velocity_slopes[k])
+    return slopes
 
 
 def prescribe_temperature(system, value: float) -> None:

@@ -21,15 +21,19 @@ def stress(rate_of_deformation, a, pressure, shear_viscosity, bulk_viscosity, al
     alpha dimensionless (<= 1, Eq. 7).
     """
     d = np.asarray(rate_of_deformation, dtype=float)
-    a_dev = deviator(a)
-    d_dev = deviator(d)
     trd = np.trace(d, axis1=-2, axis2=-1)
+    iso = (np.asarray(pressure) - np.asarray(bulk_viscosity) * trd)[..., None, None]
+    eta = np.asarray(shear_viscosity)[..., None, None]
+    return iso * IDENTITY - 2.0 * eta * viscous_bracket(deviator(d), deviator(a), alpha)
+
+
+def viscous_bracket(d_dev, a_dev, alpha):
+    """The bracket of Eq. 4, ``D' - 3 alpha (D'A' + A'D' - (2/3)(D':A') I)`` [1/s], of the
+    deviators D' and A' (..., 3, 3): sigma = (p - lambda tr D) I - 2 eta (bracket)."""
     aniso = d_dev @ a_dev + a_dev @ d_dev - (2.0 / 3.0) * double_dot(d_dev, a_dev)[
         ..., None, None
     ] * IDENTITY
-    iso = (np.asarray(pressure) - np.asarray(bulk_viscosity) * trd)[..., None, None]
-    eta = np.asarray(shear_viscosity)[..., None, None]
-    return iso * IDENTITY - 2.0 * eta * (d_dev - 3.0 * alpha * aniso)
+    return d_dev - 3.0 * alpha * aniso
 
 
 def stress_working(sigma, rate_of_deformation):
