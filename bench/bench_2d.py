@@ -114,8 +114,25 @@ def peak_memory_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def measure_size(n: int, dts: list[float], steps: int, budget: float) -> dict:
-    """The transient of the n x n case: every step's time, sweeps, solver work and split."""
+def advance(model, scales, t: float, dt: float, until: float, dt_max: float) -> float:
+    """Untimed steps from t to ``until``, the step doubling after steps of at most three
+    sweeps up to ``dt_max`` (as the time loop grows it); the time reached."""
+    while t < until:
+        converged, sweeps, *_ = model.step(dt, t + dt, scales)
+        if not converged:
+            model.set_state(model.engine.old)
+            dt /= 2
+            continue
+        t += dt
+        dt = min(2 * dt, dt_max) if sweeps <= 3 else dt
+    return t
+
+
+def measure_size(n: int, dts: list[float], steps: int, budget: float,
+                 near_steady: float = 0.0) -> dict:
+    """The transient of the n x n case: every step's time, sweeps, solver work and split;
+    with ``near_steady`` > 0, also steps at the last dt after the run has reached that
+    time on its own steps (untimed), near its steady state."""
     timers = PartTimers()
     timers.install()
     from granular_fv import load_case
@@ -142,8 +159,15 @@ def measure_size(n: int, dts: list[float], steps: int, budget: float) -> dict:
     print(f"{n}x{n}: setup {setup:.2f} s, {peak_memory_mib():.0f} MiB", file=sys.stderr,
           flush=True)
     t = 0.0
-    for dt in dts:
+    plan = [(dt, False) for dt in dts] + ([(dts[-1], True)] if near_steady > 0 else [])
+    for dt, late in plan:
         phase = {"dt_s": dt, "steps": []}
+        if late:
+            t = advance(model, scales, t, dts[-1], near_steady, case.run.dt_max)
+            phase.update(near_steady=True, start_s=t,
+                         steady_rate=model.steady_rate(model.state, t, scales, 1.0))
+            print(f"{n}x{n}: near steady at t = {t:.4g} s (rate {phase['steady_rate']:.2e})",
+                  file=sys.stderr, flush=True)
         spent = 0.0
         for k in range(steps):
             if k > 0 and spent > budget:
@@ -227,7 +251,7 @@ def run_in_subprocess(n: int, args, package_root: Path | None = None) -> dict:
         path = Path(tmp) / "size.json"
         cmd = [sys.executable, __file__, "--one", str(n), "--out", str(path),
                "--steps", str(args.steps), "--budget", str(args.budget),
-               "--dt", *map(str, args.dt)]
+               "--dt", *map(str, args.dt), "--near-steady", str(args.near_steady)]
         proc = subprocess.run(cmd, cwd=ROOT / "bench", env=env)
         if proc.returncode != 0:
             return {"cells": n, "error": f"exit status {proc.returncode}"}
@@ -244,6 +268,11 @@ def growth(sizes: list[dict], dt_index: int, key: str = "s_per_step") -> float |
     return float(np.polyfit(x, y, 1)[0])
 
 
+def phase_label(phase: dict) -> str:
+    """``dt=...``, with ``near steady`` for the steps after the untimed advance."""
+    return f"dt={phase['dt_s']:g}" + (" near steady" if phase.get("near_steady") else "")
+
+
 def _number(value) -> float:
     return float("nan") if value is None else value
 
@@ -252,16 +281,16 @@ def report(out: dict) -> None:
     """Summaries of every phase, the growth exponents and the table, into ``out``."""
     for size in out["sizes"]:
         for k, phase in enumerate(size.get("phases", [])):
-            raw = {key: phase[key] for key in ("dt_s", "stopped_by_budget") if key in phase}
+            raw = {key: phase[key] for key in ("dt_s", "stopped_by_budget", "near_steady",
+                                               "start_s", "steady_rate") if key in phase}
             size["phases"][k] = {**raw, **summarise(phase["steps"]), "steps": phase["steps"]}
-    dts = [ph["dt_s"] for ph in next(s for s in out["sizes"] if "phases" in s)["phases"]]
-    out["growth_exponent"] = {f"dt={dt:g}": growth(out["sizes"], k)
-                              for k, dt in enumerate(dts)}
+    dts = [phase_label(ph)
+           for ph in next(s for s in out["sizes"] if "phases" in s)["phases"]]
+    out["growth_exponent"] = {label: growth(out["sizes"], k) for k, label in enumerate(dts)}
     out["growth_exponent_later_steps"] = {
-        f"dt={dt:g}": growth(out["sizes"], k, "s_per_step_later")
-        for k, dt in enumerate(dts)}
-    out["growth_exponent_cpu"] = {f"dt={dt:g}": growth(out["sizes"], k, "cpu_s_per_step")
-                                  for k, dt in enumerate(dts)}
+        label: growth(out["sizes"], k, "s_per_step_later") for k, label in enumerate(dts)}
+    out["growth_exponent_cpu"] = {label: growth(out["sizes"], k, "cpu_s_per_step")
+                                  for k, label in enumerate(dts)}
     for size in out["sizes"]:  # the median step over every dt, as the target counts it
         steps = [st for ph in size.get("phases", []) for st in ph["steps"] if st["converged"]]
         if steps:
@@ -316,6 +345,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3, help="steps at each dt")
     parser.add_argument("--dt", type=float, nargs="+", default=[1e-4, 1e-3],
                         help="the time steps, in order [s]")
+    parser.add_argument("--near-steady", type=float, default=0.0, metavar="T",
+                        help="also time steps at the last dt after advancing the run to "
+                             "t = T s on its own steps (near its steady state; 0: no)")
     parser.add_argument("--budget", type=float, default=600.0,
                         help="seconds of steps per dt and size after which no further step "
                              "is started")
@@ -333,7 +365,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.one is not None:
         args.out.write_text(json.dumps(measure_size(args.one, args.dt, args.steps,
-                                                    args.budget)))
+                                                    args.budget, args.near_steady)))
         return
     if args.summarise is not None:
         out = json.loads(args.summarise.read_text())
@@ -364,7 +396,7 @@ def main() -> None:
         out["baseline"]["machine_at_end"] = out["machine_at_end"]
         report(out["baseline"])
         out["speed_up"] = {
-            f"{s['cells']}, dt={ph['dt_s']:g}": b_ph["s_per_step"] / ph["s_per_step"]
+            f"{s['cells']}, {phase_label(ph)}": b_ph["s_per_step"] / ph["s_per_step"]
             for s, b in zip(out["sizes"], out["baseline"]["sizes"], strict=True)
             if "phases" in s and "phases" in b
             for ph, b_ph in zip(s["phases"], b["phases"], strict=True)}
