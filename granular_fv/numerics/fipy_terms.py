@@ -181,7 +181,8 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
     def entries(self, old, dt):
         """The system of :meth:`linear_system` as (key, rows, columns, values, rhs): the
         matrix's entries in COO form, zeros included, in a layout that depends only on the
-        set of non-zero blocks; ``key`` names that layout
+        set of non-zero blocks (``values`` a list of arrays, one per group, to be joined
+        in order); ``key`` names that layout
         (:class:`~granular_fv.numerics.sparse_sum.SparseSum`)."""
         values, active, rhs = self._blocks(old, dt)
         key = b"".join(a.tobytes() for a in active)
@@ -191,7 +192,7 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
                                   np.concatenate([r[a].ravel() for r, _, a in groups_rc]),
                                   np.concatenate([c[a].ravel() for _, c, a in groups_rc]))
         name, rows, cols = self._layouts[key]
-        return name, rows, cols, np.concatenate(values), rhs
+        return name, rows, cols, values, rhs
 
     def _blocks(self, old, dt):
         """The non-zero blocks of the system: (their values by group, which of the N N
