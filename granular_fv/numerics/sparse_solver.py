@@ -4,7 +4,7 @@ Measured in docs/numerics.md ("Linear solvers for 2D", "2D meshes"): near steady
 incomplete factorisation or multigrid preconditioner solves the 2D sweep systems, and a direct
 factorisation (MKL PARDISO, ``pypardiso``, METIS ordering) costs O(N^1.5): 10 s at 128^2.
 On an x-periodic mesh the sweep matrix averaged along x (:mod:`~.circulant`) is factorised
-in O(N) by an FFT along x and one banded LU per wavenumber, and where the state varies
+in O(N) by an FFT along x and a block elimination along y per wavenumber, and where the state varies
 little along x it preconditions GMRES nearly exactly.  So a solver may hold an
 *approximation* (that x-average), tried first whenever a preconditioner is built, and falls
 back on the direct factorisation (PARDISO; SuperLU where pypardiso is not installed) when
