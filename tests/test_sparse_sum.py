@@ -12,11 +12,12 @@ EPS = np.finfo(float).eps
 
 
 def _part(rng, n, count, name):
-    return (name, rng.integers(0, n, count), rng.integers(0, n, count), rng.normal(size=count))
+    return (name, rng.integers(0, n, count), rng.integers(0, n, count), [rng.normal(size=count)])
 
 
 def _reference(parts, n):
-    return sum(scipy.sparse.coo_matrix((v, (r, c)), shape=(n, n)) for _, r, c, v in parts)
+    return sum(scipy.sparse.coo_matrix((np.concatenate(v), (r, c)), shape=(n, n))
+               for _, r, c, v in parts)
 
 
 def test_the_sum_of_parts_with_duplicates_is_scipys_sum():
@@ -28,7 +29,7 @@ def test_the_sum_of_parts_with_duplicates_is_scipys_sum():
     # each entry a sum of at most a few hundred terms: round-off of that order
     assert np.abs(matrix.toarray() - reference).max() <= 500 * EPS * np.abs(reference).max()
     # new values on the same layouts, then a part with a new layout
-    again = [(name, r, c, rng.normal(size=len(v))) for name, r, c, v in parts]
+    again = [(name, r, c, [rng.normal(size=len(r))]) for name, r, c, _ in parts]
     assert np.allclose(total(again).toarray(), _reference(again, n).toarray(), rtol=0,
                        atol=500 * EPS * 10)
     moved = [again[0], _part(rng, n, 250, layout_name())]

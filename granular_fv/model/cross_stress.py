@@ -185,4 +185,4 @@ def sparse_parts(blocks, n: int, scale: float) -> list:
     (key, rows, columns, values) of a :class:`~granular_fv.numerics.sparse_sum.SparseSum`
     over the unknowns (unknown u, cell P: row u n + P)."""
     return [((row, col, product.name), row * n + product.rows, col * n + product.cols,
-             values * scale) for row, col, product, values in blocks]
+             [values * scale]) for row, col, product, values in blocks]

@@ -185,13 +185,7 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
         in order); ``key`` names that layout
         (:class:`~granular_fv.numerics.sparse_sum.SparseSum`)."""
         values, active, rhs = self._blocks(old, dt)
-        key = b"".join(a.tobytes() for a in active)
-        if key not in self._layouts:
-            groups_rc = list(zip(self._group_rows, self._group_cols, active, strict=True))
-            self._layouts[key] = (layout_name(),
-                                  np.concatenate([r[a].ravel() for r, _, a in groups_rc]),
-                                  np.concatenate([c[a].ravel() for _, c, a in groups_rc]))
-        name, rows, cols = self._layouts[key]
+        _, (name, rows, cols) = self._coo(active)
         return name, rows, cols, values, rhs
 
     def _blocks(self, old, dt):
@@ -238,18 +232,26 @@ class BlockFiniteVolumeTerm(_NonDiffusionTerm):
             rhs = placed
         return values, tuple(active), rhs.ravel()
 
+    def _coo(self, active):
+        """The COO layout of the blocks flagged in ``active`` (one mask per group): (the
+        key of that set, (its name, the rows and the columns of its entries in group
+        order)), cached: the set of coupled field pairs rarely changes between sweeps."""
+        key = b"".join(a.tobytes() for a in active)
+        if key not in self._layouts:
+            groups = list(zip(self._group_rows, self._group_cols, active, strict=True))
+            self._layouts[key] = (layout_name(),
+                                  np.concatenate([r[a].ravel() for r, _, a in groups]),
+                                  np.concatenate([c[a].ravel() for _, c, a in groups]))
+        return key, self._layouts[key]
+
     def _pattern(self, active):
-        """Compressed-column layout of the blocks flagged in ``active`` (one mask per group).
+        """Compressed-column layout of the blocks flagged in ``active`` (:meth:`_coo`).
 
         Returns the permutation of their entries into column order, the row index
-        of each and the bounds of each column (cached: the set of coupled field
-        pairs rarely changes between sweeps).
+        of each and the bounds of each column (cached with the COO layout).
         """
-        key = b"".join(a.tobytes() for a in active)
+        key, (_, row, col) = self._coo(active)
         if key not in self._patterns:
-            groups = list(zip(self._group_rows, self._group_cols, active, strict=True))
-            row = np.concatenate([r[a].ravel() for r, _, a in groups])
-            col = np.concatenate([c[a].ravel() for _, c, a in groups])
             order = np.lexsort((row, col))
             self._patterns[key] = (order, row[order],
                                    np.searchsorted(col[order], np.arange(self._size + 1)))

@@ -10,9 +10,10 @@ little along x it preconditions GMRES nearly exactly.  So a solver may hold an
 back on the direct factorisation (PARDISO; SuperLU where pypardiso is not installed) when
 GMRES with a fresh approximation would not converge.  The preconditioner is kept across
 sweeps and steps, whatever their dt, until GMRES does not reach the tolerance within
-``KRYLOV_ITERATIONS``, or the iterations spent beyond one per solve since it was built exceed
-its cost in solves (``FACTORISATION_COST``, ``APPROXIMATION_COST``); then it is built afresh,
-PARDISO reusing its ordering when the pattern is one it has ordered.
+``KRYLOV_ITERATIONS``, or the iterations spent beyond its own since it was built (one per
+solve for a factorisation; the mean of its first ``FRESH_SOLVES`` for an approximation)
+exceed its cost in solves (``factorisation_cost``, ``APPROXIMATION_COST``); then it is built
+afresh, PARDISO reusing its ordering when the pattern is one it has ordered.
 
 Every solve is of the correction d = x - x0 from the caller's guess x0 (the
 sweep's iterate), and stops on the true residual: ||b - A x||_2 <=
@@ -39,7 +40,7 @@ log = logging.getLogger(__name__)
 KRYLOV_TOLERANCE = 1e-14
 #: GMRES iterations (without restart) before a fresh factorisation.
 KRYLOV_ITERATIONS = 30
-#: Iterations after which GMRES with a held factorisation gives up when its mean reduction
+#: Iterations after which GMRES with a held preconditioner gives up when its mean reduction
 #: per iteration would not reach the tolerance within ``KRYLOV_ITERATIONS``.
 TREND_ITERATIONS = 4
 #: A factorisation's cost in preconditioner solves up to ``COST_CELLS`` cells (PARDISO's CPU
@@ -293,7 +294,7 @@ class ReusedFactorisation:
         return self._lu(b)
 
     def _correct(self, matrix, rhs, x, r, target, give_up=False):
-        """x corrected by GMRES preconditioned with the held factorisation (r = b - A x, its
+        """x corrected by GMRES preconditioned with the held preconditioner (r = b - A x, its
         residual); (x, converged)."""
         if self._workspace is None or self._workspace[1].shape[1] != r.size:
             self._workspace = (np.empty((KRYLOV_ITERATIONS + 1, r.size)),

@@ -27,8 +27,9 @@ def layout_name() -> int:
 class SparseSum:
     """The (size x size) CSR matrix of the sum of parts ``(key, rows, columns, values)``;
     the layout is kept while the parts' keys, in order, stay the same (a part's key must
-    change whenever its rows or columns do).  ``values`` is an array, or a list of arrays
-    whose concatenation is that array (joined once here, with the other parts')."""
+    change whenever its rows or columns do).  ``values`` is a list of arrays whose
+    concatenation holds the part's values in the order of its rows (all parts' are joined
+    once here)."""
 
     def __init__(self, size: int):
         self.size = size
@@ -40,8 +41,7 @@ class SparseSum:
         if key != self._key:
             self._layout(parts)
             self._key = key
-        values = np.concatenate([piece for part in parts for piece in
-                                 (part[3] if isinstance(part[3], list) else [part[3]])])
+        values = np.concatenate([piece for part in parts for piece in part[3]])
         data = np.bincount(self._slot, weights=values, minlength=len(self._indices))
         matrix = scipy.sparse.csr_matrix((data, self._indices, self._indptr),
                                          shape=(self.size, self.size))
