@@ -109,6 +109,13 @@ def depth_averaged_velocity(nu, vx) -> float:
     return float(np.sum(nu * vx) / np.sum(nu))
 
 
+def flow_depth(nu, dy: float) -> float:
+    """h = int nu dy / mean_nu = (int nu dy)^2 / int nu^2 dy [m] on a uniform grid: the depth
+    of a uniform layer with the profile's mass and mass-weighted mean volume fraction."""
+    mass = float(np.sum(nu) * dy)
+    return mass / float(np.sum(nu * nu) * dy / mass)
+
+
 def chute_diagnostics(y: np.ndarray, dy: float, nu, vx, density: float) -> dict[str, float]:
     """Depth-integrated quantities of a chute profile (docs/physics.md, "Chute diagnostics").
 
@@ -121,7 +128,7 @@ def chute_diagnostics(y: np.ndarray, dy: float, nu, vx, density: float) -> dict[
     """
     mass = float(np.sum(nu) * dy)
     mean_nu = float(np.sum(nu * nu) * dy / mass)
-    depth = mass / mean_nu
+    depth = flow_depth(nu, dy)
     return {"holdup": density * mass, "mean_nu": mean_nu, "flow_depth": depth,
             "mean_velocity": depth_averaged_velocity(nu, vx),
             "surface_velocity": float(np.interp(depth, y, vx)),

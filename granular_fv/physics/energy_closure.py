@@ -160,9 +160,8 @@ class EnergyClosure:
         return value * caged, slope * caged - value * self.caged_exchange * s * d_log_s
 
     def _cage(self, aspect_ratio: float) -> float:
-        """b_C |r_g|^m_C, the switch's group per unit contact density G."""
-        if self.cage_exponent == 1.0:
-            return self.cage_damping * abs(aspect_ratio)
+        """b_C |r_g|^m_C, the switch's group per unit contact density G (x^1 is x exactly, so
+        m_C = 1 is the group b_C |r_g| G bit for bit)."""
         return self.cage_damping * abs(aspect_ratio) ** self.cage_exponent
 
     def _switched_exchange(self) -> bool:

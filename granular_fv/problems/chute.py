@@ -39,6 +39,7 @@ from granular_fv.problems.chute_balance import (
     core_temperature,
     core_velocity,
     dense_band_top,
+    friction_scan,
     needs_homogeneous_balance,
 )
 from granular_fv.problems.chute_monitor import ChuteMonitor
@@ -123,7 +124,7 @@ class ChuteProblem(ShearCellProblem):
         ``dense_band_top``)."""
         case, m = self.case, self.case.material
         if needs_homogeneous_balance(case):
-            return dense_band_top(case)
+            return dense_band_top(case, self.friction_scan)
         if case.temperature.correlation_length == "extended":
             return extended_dense_branch(m.restitution, m.nu_c)[0]
         return steady_band(m.restitution, m.nu_c)[1]
@@ -174,7 +175,13 @@ class ChuteProblem(ShearCellProblem):
         spheres and for a start at rest."""
         if self.case.flow.start == "rest" or not needs_homogeneous_balance(self.case):
             return None
-        return core_state(self.case.gravity.incline_deg, self.case)
+        return core_state(self.case.gravity.incline_deg, self.case, self.friction_scan)
+
+    @cached_property
+    def friction_scan(self):
+        """The friction of the grains' steady homogeneous shear states over the scanned nu
+        (problems/chute_balance.py), worked out once for the band's top and the core."""
+        return friction_scan(self.case)
 
     def initial_profile(self, engine) -> np.ndarray:
         """In hydrostatic balance: nu uniform in the layer (:meth:`start_profile`),
@@ -259,7 +266,8 @@ class ChuteProblem(ShearCellProblem):
                                     case.gravity.incline_deg, case.gravity.magnitude,
                                     case.material_model()))
         if needs_homogeneous_balance(case):  # the grains' own root (chute_balance.py)
-            state = self.oriented_core or core_state(case.gravity.incline_deg, case)
+            state = self.oriented_core or core_state(case.gravity.incline_deg, case,
+                                                     self.friction_scan)
             out["core_nu_reference"] = balanced_volume_fraction(state, case.gravity.incline_deg)
             return out
         reference = core_volume_fraction(case.gravity.incline_deg, m.restitution, m.nu_c,

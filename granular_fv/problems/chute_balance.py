@@ -74,20 +74,23 @@ def friction_scan(case: Case) -> tuple[np.ndarray, np.ndarray]:
     return nus, np.array([homogeneous_state(nu, case).friction for nu in nus])
 
 
-def dense_band_top(case: Case) -> float:
+def dense_band_top(case: Case, scan=None) -> float:
     """The upper angle of the dense band [deg]: the largest friction angle of the scanned
     states, above which no nu >= SCAN_LOW balances.  For the oriented grains of
     docs/chute.md the friction falls with nu over the whole scan, and this is the friction
-    at SCAN_LOW (10.2 and 11.1 degrees for prolate and oblate grains with "extended")."""
-    return float(np.degrees(np.arctan(np.max(friction_scan(case)[1]))))
+    at SCAN_LOW (10.2 and 11.1 degrees for prolate and oblate grains with "extended").
+    ``scan``: the case's :func:`friction_scan`, if the caller holds it."""
+    friction = (friction_scan(case) if scan is None else scan)[1]
+    return float(np.degrees(np.arctan(np.max(friction))))
 
 
-def core_state(beta_deg: float, case: Case) -> CoreState:
+def core_state(beta_deg: float, case: Case, scan=None) -> CoreState:
     """The core of the local balance at |beta|: the densest root of tau/sigma_yy = tan(beta)
     where the friction falls with nu (the stable root, docs/chute.md); where no scanned
-    volume fraction balances, the scanned state whose friction is nearest tan(beta)."""
+    volume fraction balances, the scanned state whose friction is nearest tan(beta).
+    ``scan``: the case's :func:`friction_scan`, if the caller holds it."""
     target = np.tan(np.radians(abs(beta_deg)))
-    nus, friction = friction_scan(case)
+    nus, friction = friction_scan(case) if scan is None else scan
     excess = friction - target
     falling = np.flatnonzero((excess[:-1] > 0.0) & (excess[1:] <= 0.0))
     if falling.size == 0:

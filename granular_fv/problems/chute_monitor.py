@@ -45,7 +45,7 @@ from __future__ import annotations
 import numpy as np
 
 from granular_fv.numerics.fields import NU, VX
-from granular_fv.physics.chute import depth_averaged_velocity
+from granular_fv.physics.chute import depth_averaged_velocity, flow_depth
 
 #: nu_c - nu_max below which a layer is near jamming.  A layer at rest jams within a
 #: few thousandths of nu_c (the bundled chute from rest at 12 degrees: 0.6685 against
@@ -116,8 +116,8 @@ class ChuteMonitor:
         self.nu_c = nu_c
         self.lid_fraction, self.band_top = lid_fraction, band_top
         self.lid_was_free = False  # the lid carried at most LID_CONTACT at an earlier step
-        self.lid_history: list[float] = []  # the lid's share at each step
-        self.surfaces: list[float] = []  # the flow depth at each step, in cell heights
+        self.last_lid = -np.inf  # the lid's share at the previous step
+        self.first_surface = None  # the flow depth at the first step, in cell heights
         self.window = WINDOW * np.sqrt(depth / gravity)
         self.min_acceleration = MIN_ACCELERATION * gravity * abs(np.sin(np.radians(
             incline_deg)))
@@ -144,27 +144,27 @@ class ChuteMonitor:
                             f"{nu_max:.4f} (nu_c = {self.nu_c:g}) and U = {u:.4g} m/s "
                             f"(peak {self.peak:.4g} m/s) is falling")
             return "stopping"
-        if self.lid_fraction is not None and self._reached_lid(sim, u, nu_max):
+        if self.lid_fraction is not None and self._reached_lid(sim, u):
             return "accelerating"
         return self._trend(u, sim.time)
 
-    def _reached_lid(self, sim, u: float, nu_max: float) -> bool:
+    def _reached_lid(self, sim, u: float) -> bool:
         """The layer has expanded onto the lid (module docstring): the lid's share above
         LID_CONTACT, rising or held, at most LID_CONTACT at an earlier step, and the flow
         depth above the first step's."""
-        lid, nu = float(self.lid_fraction(sim)), np.asarray(sim.model.state)[NU]
-        surface = float(np.sum(nu) ** 2 / np.sum(nu**2))  # int nu dy / mean nu, per dy
-        previous = self.lid_history[-1] if self.lid_history else -np.inf
-        self.lid_history.append(lid)
-        self.surfaces.append(surface)
+        lid, previous = float(self.lid_fraction(sim)), self.last_lid
+        surface = flow_depth(np.asarray(sim.model.state)[NU], 1.0)  # in cell heights
+        self.last_lid = lid
+        if self.first_surface is None:
+            self.first_surface = surface
         if lid <= LID_CONTACT or not self.lid_was_free or lid < previous \
-                or surface <= self.surfaces[0]:
+                or surface <= self.first_surface:
             self.lid_was_free = self.lid_was_free or lid <= LID_CONTACT
             return False
         rate = self._record_rate(u, sim.time)
         self.message = (f"the layer reached the lid at t = {sim.time:.4g} s: the lid carries "
                         f"{100 * lid:.3g} % of its weight (above {100 * LID_CONTACT:g} %) "
-                        f"and its surface rose by {100 * (surface / self.surfaces[0] - 1):.3g}"
+                        f"and its surface rose by {100 * (surface / self.first_surface - 1):.3g}"
                         f" %, so its top is no free surface, and above the dense band's upper "
                         f"angle {self.band_top:.4g} deg no steady free-surface flow exists; U = "
                         f"{u:.4g} m/s, dU/dt = {rate:.3g} m/s^2")
